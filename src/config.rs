@@ -41,9 +41,26 @@ fn invalid(key: &str, reason: impl Into<String>) -> ConfigError {
     }
 }
 
+/// A numeric config value, checked in `f64` but printed as written.
+trait ConfigNumber: Copy + std::fmt::Display {
+    fn as_f64(self) -> f64;
+}
+
+macro_rules! config_number {
+    ($($t:ty),*) => {$(
+        impl ConfigNumber for $t {
+            fn as_f64(self) -> f64 {
+                self as f64
+            }
+        }
+    )*};
+}
+config_number!(f32, f64, u32, u64, usize);
+
 /// Checks `lo <= v <= hi` (and finiteness) for the key `section.name`.
-fn in_range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v >= lo && v <= hi {
+fn in_range<T: ConfigNumber>(key: &str, v: T, lo: f64, hi: f64) -> Result<(), ConfigError> {
+    let x = v.as_f64();
+    if x.is_finite() && x >= lo && x <= hi {
         Ok(())
     } else {
         Err(invalid(key, format!("{v} is outside [{lo}, {hi}]")))
@@ -51,11 +68,41 @@ fn in_range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
 }
 
 /// Checks `v > 0` (and finiteness).
-fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 {
+fn positive<T: ConfigNumber>(key: &str, v: T) -> Result<(), ConfigError> {
+    let x = v.as_f64();
+    if x.is_finite() && x > 0.0 {
         Ok(())
     } else {
         Err(invalid(key, format!("{v} must be a finite number > 0")))
+    }
+}
+
+/// A TOML syntax error, with the dotted key recovered from the offending line (the table header
+/// above it and the text before `=`) so even a syntax error names its key.
+fn syntax_error(text: &str, e: &toml::de::Error) -> ConfigError {
+    let offset = e.span().map(|s| s.start).unwrap_or(0).min(text.len());
+    let line_no = text[..offset].matches('\n').count();
+    let lines: Vec<&str> = text.lines().collect();
+    let mut table = String::new();
+    for l in lines.iter().take(line_no + 1) {
+        let t = l.trim();
+        if t.starts_with('[') && t.ends_with(']') {
+            table = t.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+        }
+    }
+    let name = lines
+        .get(line_no)
+        .and_then(|l| l.split_once('='))
+        .map(|(k, _)| k.trim().to_string())
+        .filter(|k| !k.is_empty() && !k.starts_with('['));
+    let key = match (table.is_empty(), name) {
+        (_, None) => table,
+        (true, Some(n)) => n,
+        (false, Some(n)) => format!("{table}.{n}"),
+    };
+    ConfigError::Parse {
+        key,
+        message: format!("line {}: {}", line_no + 1, e.message()),
     }
 }
 
@@ -90,10 +137,7 @@ impl Config {
 
     /// Parses TOML text over the defaults (no validation). Parse errors carry the dotted key.
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::Parse {
-            key: String::new(),
-            message: e.message().to_string(),
-        })?;
+        let de = toml::Deserializer::parse(text).map_err(|e| syntax_error(text, &e))?;
         serde_path_to_error::deserialize(de).map_err(|e| {
             let key = e.path().to_string();
             ConfigError::Parse {
@@ -143,8 +187,8 @@ impl Default for CameraConfig {
 
 impl CameraConfig {
     fn validate(&self) -> Result<(), ConfigError> {
-        in_range("camera.depth_min_m", self.depth_min_m as f64, 0.0, 100.0)?;
-        positive("camera.depth_max_m", self.depth_max_m as f64)?;
+        in_range("camera.depth_min_m", self.depth_min_m, 0.0, 100.0)?;
+        positive("camera.depth_max_m", self.depth_max_m)?;
         if self.depth_max_m <= self.depth_min_m {
             return Err(invalid(
                 "camera.depth_max_m",
@@ -182,13 +226,8 @@ impl Default for MapConfig {
 
 impl MapConfig {
     fn validate(&self) -> Result<(), ConfigError> {
-        in_range("map.voxel_size_m", self.voxel_size_m as f64, 0.001, 1.0)?;
-        in_range(
-            "map.keyframe_every",
-            self.keyframe_every as f64,
-            1.0,
-            1000.0,
-        )?;
+        in_range("map.voxel_size_m", self.voxel_size_m, 0.001, 1.0)?;
+        in_range("map.keyframe_every", self.keyframe_every, 1.0, 1000.0)?;
         if self.world_frame.trim().is_empty() {
             return Err(invalid("map.world_frame", "must not be empty"));
         }
@@ -226,15 +265,15 @@ impl Default for DbscanConfig {
 
 impl DbscanConfig {
     fn validate(&self) -> Result<(), ConfigError> {
-        in_range("dbscan.min_points", self.min_points as f64, 1.0, 10_000.0)?;
-        in_range("dbscan.eps_knn", self.eps_knn as f64, 1.0, 1_000.0)?;
+        in_range("dbscan.min_points", self.min_points, 1.0, 10_000.0)?;
+        in_range("dbscan.eps_knn", self.eps_knn, 1.0, 1_000.0)?;
         if !(self.eps_percentile > 0.0 && self.eps_percentile <= 1.0) {
             return Err(invalid(
                 "dbscan.eps_percentile",
                 format!("{} must be in (0, 1]", self.eps_percentile),
             ));
         }
-        positive("dbscan.eps_max_m", self.eps_max_m as f64)?;
+        positive("dbscan.eps_max_m", self.eps_max_m)?;
         Ok(())
     }
 }
@@ -261,8 +300,8 @@ impl Default for NormalsConfig {
 
 impl NormalsConfig {
     fn validate(&self) -> Result<(), ConfigError> {
-        positive("normals.radius_m", self.radius_m as f64)?;
-        in_range("normals.max_nn", self.max_nn as f64, 3.0, 1_000.0)?;
+        positive("normals.radius_m", self.radius_m)?;
+        in_range("normals.max_nn", self.max_nn, 3.0, 1_000.0)?;
         Ok(())
     }
 }
@@ -288,13 +327,8 @@ impl Default for OutlierConfig {
 
 impl OutlierConfig {
     fn validate(&self) -> Result<(), ConfigError> {
-        in_range(
-            "outlier.nb_neighbors",
-            self.nb_neighbors as f64,
-            1.0,
-            1_000.0,
-        )?;
-        positive("outlier.std_ratio", self.std_ratio as f64)?;
+        in_range("outlier.nb_neighbors", self.nb_neighbors, 1.0, 1_000.0)?;
+        positive("outlier.std_ratio", self.std_ratio)?;
         Ok(())
     }
 }
@@ -323,11 +357,8 @@ impl Default for PlaneConfig {
 
 impl PlaneConfig {
     fn validate(&self) -> Result<(), ConfigError> {
-        positive(
-            "plane.distance_threshold_m",
-            self.distance_threshold_m as f64,
-        )?;
-        in_range("plane.iterations", self.iterations as f64, 1.0, 1e7)?;
+        positive("plane.distance_threshold_m", self.distance_threshold_m)?;
+        in_range("plane.iterations", self.iterations, 1.0, 1e7)?;
         Ok(())
     }
 }
