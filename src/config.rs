@@ -116,6 +116,7 @@ pub struct Config {
     pub normals: NormalsConfig,
     pub outlier: OutlierConfig,
     pub plane: PlaneConfig,
+    pub scene_graph: SceneGraphConfig,
 }
 
 impl Config {
@@ -162,6 +163,7 @@ impl Config {
         self.normals.validate()?;
         self.outlier.validate()?;
         self.plane.validate()?;
+        self.scene_graph.validate()?;
         Ok(())
     }
 }
@@ -359,6 +361,91 @@ impl PlaneConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         positive("plane.distance_threshold_m", self.distance_threshold_m)?;
         in_range("plane.iterations", self.iterations, 1.0, 1e7)?;
+        Ok(())
+    }
+}
+
+/// Scene-graph relations (paper III-C; DESIGN §5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SceneGraphConfig {
+    /// An object whose lowest point is below this height (metres) is on the floor.
+    pub on_floor_max_z_m: f32,
+    /// "A on B" needs area(A ∩ B) / area(A) above this (footprints in xy).
+    pub on_min_overlap: f32,
+    /// Support surfaces are cut from B's voxels from this far below A's lowest point (metres).
+    pub support_band_below_m: f32,
+    /// ... up to this far above it (tolerates noisy contact), metres.
+    pub support_band_above_m: f32,
+    /// Classes that are parts of another object ("belong").
+    pub part_classes: Vec<String>,
+    /// A part belongs to the object with most voxels within this radius, metres.
+    pub belong_radius_m: f32,
+    /// "A inside C" needs more than this fraction of A's voxels inside C's convex hull.
+    pub inside_min_fraction: f32,
+    /// Classes that are containers even without a part child.
+    pub container_classes: Vec<String>,
+}
+
+impl Default for SceneGraphConfig {
+    fn default() -> Self {
+        Self {
+            on_floor_max_z_m: 0.15,
+            on_min_overlap: 0.6,
+            support_band_below_m: 0.05,
+            support_band_above_m: 0.02,
+            part_classes: vec!["handle".to_string()],
+            belong_radius_m: 0.1,
+            inside_min_fraction: 0.95,
+            container_classes: Vec::new(),
+        }
+    }
+}
+
+impl SceneGraphConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        in_range(
+            "scene_graph.on_floor_max_z_m",
+            self.on_floor_max_z_m,
+            0.0,
+            2.0,
+        )?;
+        in_range("scene_graph.on_min_overlap", self.on_min_overlap, 0.0, 1.0)?;
+        in_range(
+            "scene_graph.support_band_below_m",
+            self.support_band_below_m,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "scene_graph.support_band_above_m",
+            self.support_band_above_m,
+            0.0,
+            1.0,
+        )?;
+        positive("scene_graph.belong_radius_m", self.belong_radius_m)?;
+        in_range(
+            "scene_graph.inside_min_fraction",
+            self.inside_min_fraction,
+            0.0,
+            1.0,
+        )?;
+        if let Some(c) = self.part_classes.iter().find(|c| c.trim().is_empty()) {
+            return Err(invalid(
+                "scene_graph.part_classes",
+                format!("empty class name {c:?}"),
+            ));
+        }
+        if let Some(c) = self
+            .container_classes
+            .iter()
+            .find(|c| self.part_classes.contains(c))
+        {
+            return Err(invalid(
+                "scene_graph.container_classes",
+                format!("{c:?} is also a part class"),
+            ));
+        }
         Ok(())
     }
 }

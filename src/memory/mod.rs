@@ -1,0 +1,5 @@
+//! The object-centric memory: mapped objects, their voxels and features, and the scene graph
+//! over them. Pure algorithms: no I/O (the SQLite store is the only adapter, in `store`).
+
+pub mod footprint;
+pub mod scene_graph;
