@@ -382,12 +382,11 @@ fn on_edge(
         };
         let band_lo = obj.min_z - cfg.support_band_below_m;
         let band_hi = obj.min_z + cfg.support_band_above_m;
-        if let Some((top, overlap)) = surfaces.best_under(&obj.footprint, band_lo, band_hi, s) {
-            if overlap > cfg.on_min_overlap
-                && best.is_none_or(|(h, _, id)| top > h || (top == h && b.id < id))
-            {
-                best = Some((top, overlap, b.id));
-            }
+        if let Some((top, overlap)) = surfaces.best_under(&obj.footprint, band_lo, band_hi, s)
+            && overlap > cfg.on_min_overlap
+            && best.is_none_or(|(h, _, id)| top > h || (top == h && b.id < id))
+        {
+            best = Some((top, overlap, b.id));
         }
     }
     best.map(|(_, overlap, id)| Edge {
