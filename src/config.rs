@@ -117,6 +117,7 @@ pub struct Config {
     pub outlier: OutlierConfig,
     pub plane: PlaneConfig,
     pub scene_graph: SceneGraphConfig,
+    pub update: UpdateConfig,
 }
 
 impl Config {
@@ -164,6 +165,7 @@ impl Config {
         self.outlier.validate()?;
         self.plane.validate()?;
         self.scene_graph.validate()?;
+        self.update.validate()?;
         Ok(())
     }
 }
@@ -446,6 +448,85 @@ impl SceneGraphConfig {
                 format!("{c:?} is also a part class"),
             ));
         }
+        Ok(())
+    }
+}
+
+/// Dynamic update: obsolete-voxel removal (Eq. 8-12) and the guards that keep a wrong bag or
+/// pose from wiping the memory.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct UpdateConfig {
+    /// δ_z: a voxel is obsolete when the observed surface lies this far behind it, metres.
+    pub delta_z_m: f32,
+    /// δ'_z: ... or this far behind it with a colour difference above `delta_c`, metres.
+    pub delta_z_color_m: f32,
+    /// δ_c: colour difference (Euclidean, RGB in [0, 1]) for the second rule.
+    pub delta_c: f32,
+    /// An object losing more than this fraction of its voxels is removed.
+    pub remove_object_fraction: f32,
+    /// New objects found by an update need this many detections (the scan needs
+    /// `association.min_detections`).
+    pub min_detections: u32,
+    /// Refuse an update whose depth contradicts more than this fraction of the mapped voxels
+    /// it sees (a wrong pose or another home; a real change contradicts only the moved parts).
+    pub max_contradicted_fraction: f32,
+    /// Refuse an update that would remove more than this fraction of the map's voxels.
+    pub max_removed_fraction: f32,
+    /// Pixels of margin around a voxel's projected footprint searched for the observed depth
+    /// (the visibility test: a voxel is contradicted only if every nearby pixel sees behind it).
+    pub window_margin_px: u32,
+}
+
+impl Default for UpdateConfig {
+    fn default() -> Self {
+        Self {
+            delta_z_m: 0.02,
+            delta_z_color_m: 0.01,
+            delta_c: 0.1,
+            remove_object_fraction: 0.5,
+            min_detections: 2,
+            max_contradicted_fraction: 0.5,
+            max_removed_fraction: 0.3,
+            window_margin_px: 1,
+        }
+    }
+}
+
+impl UpdateConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        positive("update.delta_z_m", self.delta_z_m)?;
+        positive("update.delta_z_color_m", self.delta_z_color_m)?;
+        if self.delta_z_color_m > self.delta_z_m {
+            return Err(invalid(
+                "update.delta_z_color_m",
+                format!(
+                    "{} must not exceed update.delta_z_m = {} (the colour rule is the finer one)",
+                    self.delta_z_color_m, self.delta_z_m
+                ),
+            ));
+        }
+        in_range("update.delta_c", self.delta_c, 0.0, 1.8)?;
+        in_range(
+            "update.remove_object_fraction",
+            self.remove_object_fraction,
+            0.0,
+            1.0,
+        )?;
+        in_range("update.min_detections", self.min_detections, 1.0, 1000.0)?;
+        in_range(
+            "update.max_contradicted_fraction",
+            self.max_contradicted_fraction,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "update.max_removed_fraction",
+            self.max_removed_fraction,
+            0.0,
+            1.0,
+        )?;
+        in_range("update.window_margin_px", self.window_margin_px, 0.0, 20.0)?;
         Ok(())
     }
 }

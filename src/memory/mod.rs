@@ -2,4 +2,5 @@
 //! over them. Pure algorithms: no I/O (the SQLite store is the only adapter, in `store`).
 
 pub mod footprint;
+pub mod obsolete;
 pub mod scene_graph;

@@ -1,0 +1,419 @@
+//! Obsolete-voxel detection (paper III-D, Eq. 8-12): every stored voxel is projected into each
+//! new view and judged by the depth and colour observed there.
+//!
+//! Each voxel is judged by its own depth, with a visibility test over the pixels its cube
+//! covers: it is contradicted only when every valid pixel there sees a surface behind it. The
+//! original code kept only the front-most voxel of each ray and deleted the voxels hidden
+//! behind it; here a voxel behind an observed surface is occluded, which is no evidence at all.
+
+use crate::config::UpdateConfig;
+use crate::geometry::camera::Pinhole;
+use crate::geometry::image::{DepthImage, RgbImage};
+use crate::geometry::math::{Iso3, Point3, Real};
+use std::collections::{BTreeMap, BTreeSet};
+
+use super::scene_graph::VoxelKey;
+
+/// One new view: an RGB-D image and where the camera was.
+#[derive(Clone, Copy, Debug)]
+pub struct View<'a> {
+    pub camera: &'a Pinhole,
+    pub map_from_camera: Iso3,
+    pub depth: &'a DepthImage,
+    pub rgb: &'a RgbImage,
+}
+
+/// A stored voxel to judge.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StoredVoxel {
+    pub object: u32,
+    pub key: VoxelKey,
+    /// Mean colour, RGB in [0, 1].
+    pub color: [Real; 3],
+}
+
+/// What one view says of one voxel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    /// Outside the image, behind the camera, without valid depth, or hidden behind a nearer
+    /// surface: no evidence either way.
+    Unseen,
+    /// The observed surface is where the voxel is.
+    Confirmed,
+    /// The camera sees through the voxel's place (Eq. 12).
+    Contradicted,
+}
+
+/// The verdicts of all views, per object.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ObsoleteReport {
+    /// Voxels judged obsolete, per object (sorted).
+    pub obsolete: BTreeMap<u32, BTreeSet<VoxelKey>>,
+    /// Voxels that at least one view saw (confirmed or contradicted), per object.
+    pub visible: BTreeMap<u32, usize>,
+    /// Voxels judged per object (all stored voxels, seen or not).
+    pub total: BTreeMap<u32, usize>,
+}
+
+impl ObsoleteReport {
+    /// Voxels seen by the views, all objects together.
+    pub fn visible_voxels(&self) -> usize {
+        self.visible.values().sum()
+    }
+
+    /// Voxels found obsolete, all objects together.
+    pub fn obsolete_voxels(&self) -> usize {
+        self.obsolete.values().map(BTreeSet::len).sum()
+    }
+
+    /// Share of the seen voxels that the views contradict (0 when none are seen).
+    pub fn contradicted_fraction(&self) -> Real {
+        let seen = self.visible_voxels();
+        if seen == 0 {
+            0.0
+        } else {
+            self.obsolete_voxels() as Real / seen as Real
+        }
+    }
+}
+
+/// Judges one voxel in one view (Eq. 8-12).
+pub fn judge(
+    view: &View<'_>,
+    camera_from_map: &Iso3,
+    centre_map: &Point3,
+    color: &[Real; 3],
+    voxel_size: Real,
+    cfg: &UpdateConfig,
+) -> Verdict {
+    // Eq. 8-9: the voxel's pixel and its own depth in this view.
+    let p_cam = camera_from_map.transform_point(centre_map);
+    let z = p_cam.z;
+    let Some(uv) = view.camera.project(&p_cam) else {
+        return Verdict::Unseen;
+    };
+    let cam = view.camera;
+    let (w, h) = (view.depth.width as i64, view.depth.height as i64);
+    let (u0, v0) = ((uv.x + 0.5).floor() as i64, (uv.y + 0.5).floor() as i64);
+    if u0 < 0 || v0 < 0 || u0 >= w || v0 >= h {
+        return Verdict::Unseen;
+    }
+    // Visibility window: the pixels the voxel's cube covers, plus a margin.
+    let radius =
+        (cam.fx.max(cam.fy) * 0.5 * voxel_size / z).ceil() as i64 + cfg.window_margin_px as i64;
+    let mut nearest = Real::INFINITY;
+    let mut any = false;
+    for v in (v0 - radius).max(0)..=(v0 + radius).min(h - 1) {
+        for u in (u0 - radius).max(0)..=(u0 + radius).min(w - 1) {
+            // Eq. 10: the observed depth there.
+            if let Some(d) = view.depth.get(u as u32, v as u32) {
+                nearest = nearest.min(d);
+                any = true;
+            }
+        }
+    }
+    if !any {
+        return Verdict::Unseen;
+    }
+    if nearest < z - cfg.delta_z_m {
+        // A surface in front of the voxel hides it.
+        return Verdict::Unseen;
+    }
+    let behind = nearest - z;
+    if behind > cfg.delta_z_m {
+        return Verdict::Contradicted; // Eq. 12, first rule
+    }
+    if behind > cfg.delta_z_color_m {
+        // Eq. 11: colour difference at the voxel's own pixel.
+        if let Some(rgb) = view.rgb.get(u0 as u32, v0 as u32) {
+            let diff = (0..3)
+                .map(|c| {
+                    let d = rgb[c] as Real / 255.0 - color[c];
+                    d * d
+                })
+                .sum::<Real>()
+                .sqrt();
+            if diff > cfg.delta_c {
+                return Verdict::Contradicted; // Eq. 12, second rule
+            }
+        }
+    }
+    Verdict::Confirmed
+}
+
+/// Judges every voxel in every view. A voxel is obsolete when more views contradict it than
+/// confirm it, so one noisy view cannot delete a surface that others still see.
+pub fn find_obsolete(
+    voxels: impl IntoIterator<Item = StoredVoxel>,
+    views: &[View<'_>],
+    voxel_size: Real,
+    cfg: &UpdateConfig,
+) -> ObsoleteReport {
+    let camera_from_map: Vec<Iso3> = views.iter().map(|v| v.map_from_camera.inverse()).collect();
+    let mut report = ObsoleteReport::default();
+    for voxel in voxels {
+        *report.total.entry(voxel.object).or_default() += 1;
+        let centre = Point3::new(
+            voxel.key[0] as Real * voxel_size,
+            voxel.key[1] as Real * voxel_size,
+            voxel.key[2] as Real * voxel_size,
+        );
+        let (mut confirmed, mut contradicted) = (0u32, 0u32);
+        for (view, cfm) in views.iter().zip(&camera_from_map) {
+            match judge(view, cfm, &centre, &voxel.color, voxel_size, cfg) {
+                Verdict::Unseen => {}
+                Verdict::Confirmed => confirmed += 1,
+                Verdict::Contradicted => contradicted += 1,
+            }
+        }
+        if confirmed + contradicted > 0 {
+            *report.visible.entry(voxel.object).or_default() += 1;
+        }
+        if contradicted > confirmed {
+            report
+                .obsolete
+                .entry(voxel.object)
+                .or_default()
+                .insert(voxel.key);
+        }
+    }
+    report
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::math::{UnitQuat, Vec3};
+
+    const S: Real = 0.01;
+
+    fn camera() -> Pinhole {
+        Pinhole {
+            fx: 385.0,
+            fy: 385.0,
+            cx: 159.5,
+            cy: 119.5,
+            width: 320,
+            height: 240,
+        }
+    }
+
+    /// A camera at the origin of the map looking along +x (optical z = map x).
+    fn map_from_camera() -> Iso3 {
+        // optical (x right, y down, z forward) -> map (x forward, y left, z up)
+        let r = nalgebra::Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
+        let rot = nalgebra::Rotation3::from_matrix_unchecked(r);
+        Iso3::from_parts(Vec3::zeros().into(), UnitQuat::from_rotation_matrix(&rot))
+    }
+
+    /// Depth of a wall at map x = `wall_x` over the whole image (metres along the optical
+    /// axis equal map x for this camera), with one rectangle of pixels nearer at `box_x`.
+    fn depth_image(
+        wall_x: Real,
+        nearer: Option<(std::ops::Range<u32>, std::ops::Range<u32>, Real)>,
+    ) -> DepthImage {
+        let cam = camera();
+        let mut d = DepthImage::new(cam.width, cam.height);
+        for v in 0..cam.height {
+            for u in 0..cam.width {
+                let mut z = wall_x;
+                if let Some((us, vs, bx)) = &nearer
+                    && us.contains(&u)
+                    && vs.contains(&v)
+                {
+                    z = *bx;
+                }
+                d.data[(v * cam.width + u) as usize] = z;
+            }
+        }
+        d
+    }
+
+    /// Voxels of a small cube of side `n` voxels centred on map (x, 0, 0).
+    fn cube(object: u32, x_cm: i32, n: i32, color: [Real; 3]) -> Vec<StoredVoxel> {
+        let mut v = Vec::new();
+        for i in 0..n {
+            for j in -n / 2..n - n / 2 {
+                for k in -n / 2..n - n / 2 {
+                    v.push(StoredVoxel {
+                        object,
+                        key: [x_cm + i, j, k],
+                        color,
+                    });
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn moved_object_is_obsolete_and_present_object_confirmed() {
+        let cam = camera();
+        let rgb = RgbImage::new(cam.width, cam.height);
+        let cfg = UpdateConfig::default();
+        // The new view sees only a wall at 3 m: a cube stored at 1.5 m has gone.
+        let depth = depth_image(3.0, None);
+        let view = View {
+            camera: &cam,
+            map_from_camera: map_from_camera(),
+            depth: &depth,
+            rgb: &rgb,
+        };
+        let gone = cube(1, 150, 6, [0.0; 3]);
+        let report = find_obsolete(gone.clone(), &[view], S, &cfg);
+        assert_eq!(report.obsolete_voxels(), gone.len());
+        // The wall itself (stored at 3 m) is confirmed.
+        let wall: Vec<StoredVoxel> = (-5..5)
+            .map(|j| StoredVoxel {
+                object: 2,
+                key: [300, j, 0],
+                color: [0.0; 3],
+            })
+            .collect();
+        let report = find_obsolete(wall, &[view], S, &cfg);
+        assert_eq!(report.obsolete_voxels(), 0);
+        assert_eq!(report.visible.get(&2), Some(&10));
+    }
+
+    #[test]
+    fn occluded_object_survives() {
+        // A box at 1 m fills the middle of the image; an object stored at 2 m behind it is
+        // hidden, not contradicted, even though the wall behind is at 3 m elsewhere.
+        let cam = camera();
+        let rgb = RgbImage::new(cam.width, cam.height);
+        let depth = depth_image(3.0, Some((100..220, 60..180, 1.0)));
+        let view = View {
+            camera: &cam,
+            map_from_camera: map_from_camera(),
+            depth: &depth,
+            rgb: &rgb,
+        };
+        let cfg = UpdateConfig::default();
+        let hidden = cube(7, 200, 8, [0.2; 3]);
+        let report = find_obsolete(hidden.clone(), &[view], S, &cfg);
+        assert_eq!(
+            report.obsolete_voxels(),
+            0,
+            "occluded voxels must never be deleted"
+        );
+        assert_eq!(report.visible.get(&7), None, "and they were not seen");
+        assert_eq!(report.total.get(&7), Some(&hidden.len()));
+    }
+
+    #[test]
+    fn colour_rule_needs_both_depth_gap_and_colour_change() {
+        let cam = camera();
+        let mut rgb = RgbImage::new(cam.width, cam.height);
+        for px in rgb.data.chunks_mut(3) {
+            px.copy_from_slice(&[255, 0, 0]);
+        }
+        let cfg = UpdateConfig::default();
+        // The surface is observed 1.5 cm behind the voxel: between δ'_z and δ_z.
+        let depth = depth_image(1.515, None);
+        let view = View {
+            camera: &cam,
+            map_from_camera: map_from_camera(),
+            depth: &depth,
+            rgb: &rgb,
+        };
+        let red = StoredVoxel {
+            object: 1,
+            key: [150, 0, 0],
+            color: [1.0, 0.0, 0.0],
+        };
+        let blue = StoredVoxel {
+            object: 2,
+            key: [150, 0, 0],
+            color: [0.0, 0.0, 1.0],
+        };
+        let cfm = view.map_from_camera.inverse();
+        let c = Point3::new(1.5, 0.0, 0.0);
+        assert_eq!(
+            judge(&view, &cfm, &c, &red.color, S, &cfg),
+            Verdict::Confirmed
+        );
+        assert_eq!(
+            judge(&view, &cfm, &c, &blue.color, S, &cfg),
+            Verdict::Contradicted
+        );
+    }
+
+    #[test]
+    fn silhouette_voxels_are_not_deleted() {
+        // The stored cube is still there (observed at 1.5 m over its own pixels, wall at 3 m
+        // around it): voxels on its outline see the wall in part of their window, the cube in
+        // the rest, and must stay.
+        let cam = camera();
+        let rgb = RgbImage::new(cam.width, cam.height);
+        let cfg = UpdateConfig::default();
+        let cube_voxels = cube(3, 150, 10, [0.0; 3]);
+        // Pixel extent of the cube's front face at 1.5 m: +-5 cm -> +-12.8 px around centre.
+        let depth = depth_image(3.0, Some((147..173, 107..133, 1.5)));
+        let view = View {
+            camera: &cam,
+            map_from_camera: map_from_camera(),
+            depth: &depth,
+            rgb: &rgb,
+        };
+        let front: Vec<StoredVoxel> = cube_voxels
+            .into_iter()
+            .filter(|v| v.key[0] == 150)
+            .collect();
+        let report = find_obsolete(front.clone(), &[view], S, &cfg);
+        assert_eq!(report.obsolete_voxels(), 0);
+        assert_eq!(report.visible.get(&3), Some(&front.len()));
+    }
+
+    #[test]
+    fn invalid_depth_is_no_evidence() {
+        let cam = camera();
+        let rgb = RgbImage::new(cam.width, cam.height);
+        let mut depth = DepthImage::new(cam.width, cam.height);
+        for (i, d) in depth.data.iter_mut().enumerate() {
+            *d = if i % 2 == 0 { Real::NAN } else { 0.0 };
+        }
+        let view = View {
+            camera: &cam,
+            map_from_camera: map_from_camera(),
+            depth: &depth,
+            rgb: &rgb,
+        };
+        let report = find_obsolete(
+            cube(1, 150, 4, [0.0; 3]),
+            &[view],
+            S,
+            &UpdateConfig::default(),
+        );
+        assert_eq!(report.visible_voxels(), 0);
+        assert_eq!(report.contradicted_fraction(), 0.0);
+        // No views at all: nothing seen, nothing deleted.
+        let report = find_obsolete(cube(1, 150, 4, [0.0; 3]), &[], S, &UpdateConfig::default());
+        assert_eq!(report.obsolete_voxels(), 0);
+    }
+
+    #[test]
+    fn majority_of_views_decides() {
+        let cam = camera();
+        let rgb = RgbImage::new(cam.width, cam.height);
+        let cfg = UpdateConfig::default();
+        let empty = depth_image(3.0, None);
+        let present = depth_image(1.495, None);
+        let mk = |d| View {
+            camera: &cam,
+            map_from_camera: map_from_camera(),
+            depth: d,
+            rgb: &rgb,
+        };
+        let v = [StoredVoxel {
+            object: 1,
+            key: [150, 0, 0],
+            color: [0.0; 3],
+        }];
+        // Two views confirm, one contradicts: kept.
+        let r = find_obsolete(v, &[mk(&present), mk(&empty), mk(&present)], S, &cfg);
+        assert_eq!(r.obsolete_voxels(), 0);
+        // Two contradict, one confirms: obsolete.
+        let r = find_obsolete(v, &[mk(&empty), mk(&empty), mk(&present)], S, &cfg);
+        assert_eq!(r.obsolete_voxels(), 1);
+    }
+}
