@@ -116,6 +116,7 @@ pub struct Config {
     pub normals: NormalsConfig,
     pub outlier: OutlierConfig,
     pub plane: PlaneConfig,
+    pub association: AssociationConfig,
     pub scene_graph: SceneGraphConfig,
     pub update: UpdateConfig,
 }
@@ -164,6 +165,7 @@ impl Config {
         self.normals.validate()?;
         self.outlier.validate()?;
         self.plane.validate()?;
+        self.association.validate()?;
         self.scene_graph.validate()?;
         self.update.validate()?;
         Ok(())
@@ -363,6 +365,88 @@ impl PlaneConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         positive("plane.distance_threshold_m", self.distance_threshold_m)?;
         in_range("plane.iterations", self.iterations, 1.0, 1e7)?;
+        Ok(())
+    }
+}
+
+/// Association of detections with objects and fusion (paper III-B, Eq. 3-7).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AssociationConfig {
+    /// ω_g of Eq. 6 (geometric similarity weight).
+    pub w_geo: f32,
+    /// ω_v of Eq. 6 (visual similarity weight).
+    pub w_vis: f32,
+    /// ω_t of Eq. 6 (text similarity weight).
+    pub w_text: f32,
+    /// δ_sim: a detection joins its best object when Eq. 6 reaches this, else it starts one.
+    pub delta_sim: f32,
+    /// δ_nn of Eq. 3: a detection voxel overlaps an object with a voxel this close, metres.
+    pub delta_nn_m: f32,
+    /// The merge pass fuses two objects whose Eq. 6 similarity exceeds this.
+    pub merge_similarity: f32,
+    /// Run the merge pass every this many keyframes (and once at the end of the scan).
+    pub merge_every_keyframes: u32,
+    /// Re-run DBSCAN denoising on every object every this many keyframes.
+    pub denoise_every_keyframes: u32,
+    /// Objects with fewer voxels are dropped at the end of a build.
+    pub min_voxels: u32,
+    /// Objects with fewer fused detections are dropped at the end of a scan.
+    pub min_detections: u32,
+}
+
+impl Default for AssociationConfig {
+    fn default() -> Self {
+        Self {
+            w_geo: 0.5,
+            w_vis: 0.4,
+            w_text: 0.1,
+            delta_sim: 0.75,
+            delta_nn_m: 0.01,
+            merge_similarity: 0.8,
+            merge_every_keyframes: 20,
+            denoise_every_keyframes: 20,
+            min_voxels: 10,
+            min_detections: 3,
+        }
+    }
+}
+
+impl AssociationConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        in_range("association.w_geo", self.w_geo, 0.0, 1.0)?;
+        in_range("association.w_vis", self.w_vis, 0.0, 1.0)?;
+        in_range("association.w_text", self.w_text, 0.0, 1.0)?;
+        let sum = self.w_geo + self.w_vis + self.w_text;
+        if (sum - 1.0).abs() > 1e-4 {
+            return Err(invalid(
+                "association.w_text",
+                format!(
+                    "association weights w_geo + w_vis + w_text must sum to 1 (they sum to {sum})"
+                ),
+            ));
+        }
+        in_range("association.delta_sim", self.delta_sim, 0.0, 1.0)?;
+        positive("association.delta_nn_m", self.delta_nn_m)?;
+        in_range(
+            "association.merge_similarity",
+            self.merge_similarity,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "association.merge_every_keyframes",
+            self.merge_every_keyframes,
+            1.0,
+            1e6,
+        )?;
+        in_range(
+            "association.denoise_every_keyframes",
+            self.denoise_every_keyframes,
+            1.0,
+            1e6,
+        )?;
+        in_range("association.min_detections", self.min_detections, 1.0, 1e6)?;
         Ok(())
     }
 }

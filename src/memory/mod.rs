@@ -1,6 +1,8 @@
 //! The object-centric memory: mapped objects, their voxels and features, and the scene graph
 //! over them. Pure algorithms: no I/O (the SQLite store is the only adapter, in `store`).
 
+pub mod association;
 pub mod footprint;
+pub mod object;
 pub mod obsolete;
 pub mod scene_graph;

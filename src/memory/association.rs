@@ -1,0 +1,280 @@
+//! Association of new detections with mapped objects (paper III-B, Eq. 3-6) and the merge pass
+//! over objects that turned out to be one.
+
+use super::object::{MapObject, VoxelKey, VoxelSet, normalized_cosine};
+use crate::config::AssociationConfig;
+use crate::geometry::math::Real;
+use std::collections::BTreeMap;
+
+/// The three similarities of a (detection, object) pair and their weighted sum.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Similarity {
+    /// Eq. 3: share of the detection's voxels with an object voxel within δ_nn.
+    pub geometric: Real,
+    /// Eq. 4: normalised cosine of the image features.
+    pub visual: Real,
+    /// Eq. 5: normalised cosine of the text features.
+    pub text: Real,
+    /// Eq. 6: ω_g φ_geo + ω_v φ_vis + ω_t φ_text.
+    pub total: Real,
+}
+
+/// Integer offsets of the voxels whose centres lie within `radius_m` of a voxel centre.
+pub fn neighbour_offsets(radius_m: Real, voxel_size: Real) -> Vec<[i32; 3]> {
+    let r = radius_m / voxel_size;
+    let n = r.floor() as i32;
+    let r2 = r * r + 1e-4; // a neighbour exactly at δ_nn counts (δ_nn = one voxel by default)
+    let mut out = Vec::new();
+    for dx in -n..=n {
+        for dy in -n..=n {
+            for dz in -n..=n {
+                if (dx * dx + dy * dy + dz * dz) as Real <= r2 {
+                    out.push([dx, dy, dz]);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Inclusive key bounds, used to score only objects whose boxes overlap.
+pub type KeyBox = (VoxelKey, VoxelKey);
+
+/// True when two key boxes, one grown by `margin` voxels, overlap.
+pub fn boxes_overlap(a: &KeyBox, b: &KeyBox, margin: i32) -> bool {
+    (0..3).all(|i| a.0[i] - margin <= b.1[i] && b.0[i] <= a.1[i] + margin)
+}
+
+/// Eq. 3: the share of `detection`'s voxels that have a voxel of `object` within the offsets.
+pub fn geometric_overlap(detection: &VoxelSet, object: &VoxelSet, offsets: &[[i32; 3]]) -> Real {
+    if detection.is_empty() {
+        return 0.0;
+    }
+    let near = detection
+        .keys()
+        .filter(|k| {
+            offsets
+                .iter()
+                .any(|o| object.contains_key(&[k[0] + o[0], k[1] + o[1], k[2] + o[2]]))
+        })
+        .count();
+    near as Real / detection.len() as Real
+}
+
+/// Eq. 3-6 for one pair.
+pub fn similarity(
+    detection: &MapObject,
+    object: &MapObject,
+    offsets: &[[i32; 3]],
+    cfg: &AssociationConfig,
+) -> Similarity {
+    let geometric = geometric_overlap(&detection.voxels, &object.voxels, offsets);
+    let visual = normalized_cosine(&detection.image_feature, &object.image_feature);
+    let text = normalized_cosine(&detection.text_feature, &object.text_feature);
+    Similarity {
+        geometric,
+        visual,
+        text,
+        total: cfg.w_geo * geometric + cfg.w_vis * visual + cfg.w_text * text,
+    }
+}
+
+/// For each detection, the best-scoring overlapping object if its score reaches δ_sim
+/// (greedy per detection, as DovSG does); `None` makes a new object.
+pub fn associate(
+    detections: &[MapObject],
+    detection_boxes: &[Option<KeyBox>],
+    objects: &BTreeMap<u32, MapObject>,
+    object_boxes: &BTreeMap<u32, KeyBox>,
+    voxel_size: Real,
+    cfg: &AssociationConfig,
+) -> Vec<Option<(u32, Similarity)>> {
+    let offsets = neighbour_offsets(cfg.delta_nn_m, voxel_size);
+    let margin = (cfg.delta_nn_m / voxel_size).ceil() as i32;
+    detections
+        .iter()
+        .zip(detection_boxes)
+        .map(|(det, det_box)| {
+            let det_box = det_box.as_ref()?;
+            let mut best: Option<(u32, Similarity)> = None;
+            for (id, obj) in objects {
+                let Some(obj_box) = object_boxes.get(id) else {
+                    continue;
+                };
+                if !boxes_overlap(det_box, obj_box, margin) {
+                    continue;
+                }
+                let sim = similarity(det, obj, &offsets, cfg);
+                if best.is_none_or(|(_, b)| sim.total > b.total) {
+                    best = Some((*id, sim));
+                }
+            }
+            best.filter(|(_, s)| s.total >= cfg.delta_sim)
+        })
+        .collect()
+}
+
+/// Pairs of objects that the merge pass should fuse: their similarity (geometric part taken
+/// over the smaller object, so a fragment inside a larger object counts fully) exceeds
+/// `merge_similarity`, best pairs first. Each object appears in at most one pair per pass.
+pub fn merge_candidates(
+    objects: &BTreeMap<u32, MapObject>,
+    boxes: &BTreeMap<u32, KeyBox>,
+    voxel_size: Real,
+    cfg: &AssociationConfig,
+) -> Vec<(u32, u32, Similarity)> {
+    let offsets = neighbour_offsets(cfg.delta_nn_m, voxel_size);
+    let margin = (cfg.delta_nn_m / voxel_size).ceil() as i32;
+    let ids: Vec<u32> = objects.keys().copied().collect();
+    let mut pairs = Vec::new();
+    for (i, a) in ids.iter().enumerate() {
+        for b in &ids[i + 1..] {
+            let (Some(ba), Some(bb)) = (boxes.get(a), boxes.get(b)) else {
+                continue;
+            };
+            if !boxes_overlap(ba, bb, margin) {
+                continue;
+            }
+            let (oa, ob) = (&objects[a], &objects[b]);
+            let (small, large) = if oa.voxels.len() <= ob.voxels.len() {
+                (oa, ob)
+            } else {
+                (ob, oa)
+            };
+            let sim = similarity(small, large, &offsets, cfg);
+            if sim.total > cfg.merge_similarity {
+                pairs.push((*a, *b, sim));
+            }
+        }
+    }
+    pairs.sort_by(|x, y| {
+        y.2.total
+            .total_cmp(&x.2.total)
+            .then(x.0.cmp(&y.0))
+            .then(x.1.cmp(&y.1))
+    });
+    let mut used = std::collections::BTreeSet::new();
+    pairs.retain(|(a, b, _)| {
+        if used.contains(a) || used.contains(b) {
+            return false;
+        }
+        used.insert(*a);
+        used.insert(*b);
+        true
+    });
+    pairs
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::memory::object::Voxel;
+
+    fn obj(keys: impl IntoIterator<Item = VoxelKey>, feature: Vec<f32>) -> MapObject {
+        MapObject {
+            id: 0,
+            class: "mug".into(),
+            class_votes: BTreeMap::from([("mug".into(), 1)]),
+            voxels: keys
+                .into_iter()
+                .map(|k| {
+                    (
+                        k,
+                        Voxel {
+                            rgb: [1, 2, 3],
+                            count: 1,
+                        },
+                    )
+                })
+                .collect(),
+            image_feature: feature.clone(),
+            text_feature: feature,
+            n_detections: 1,
+            score_sum: 0.9,
+        }
+    }
+
+    fn line(x0: i32, n: i32) -> Vec<VoxelKey> {
+        (x0..x0 + n).map(|x| [x, 0, 0]).collect()
+    }
+
+    #[test]
+    fn offsets_for_one_voxel_radius_are_the_six_faces_and_self() {
+        let o = neighbour_offsets(0.01, 0.01);
+        assert_eq!(o.len(), 7);
+        assert_eq!(neighbour_offsets(0.005, 0.01), vec![[0, 0, 0]]);
+        assert_eq!(neighbour_offsets(0.02, 0.01).len(), 33);
+    }
+
+    #[test]
+    fn geometric_overlap_counts_neighbours_within_delta_nn() {
+        let offsets = neighbour_offsets(0.01, 0.01);
+        let object = obj(line(0, 10), vec![]).voxels;
+        assert_eq!(
+            geometric_overlap(&obj(line(5, 10), vec![]).voxels, &object, &offsets),
+            0.6
+        );
+        assert_eq!(
+            geometric_overlap(&obj(line(20, 4), vec![]).voxels, &object, &offsets),
+            0.0
+        );
+        assert_eq!(geometric_overlap(&VoxelSet::new(), &object, &offsets), 0.0);
+    }
+
+    #[test]
+    fn weighted_sum_follows_eq6() {
+        let cfg = AssociationConfig::default();
+        let offsets = neighbour_offsets(cfg.delta_nn_m, 0.01);
+        let a = obj(line(0, 10), vec![1.0, 0.0]);
+        let b = obj(line(0, 10), vec![0.0, 1.0]);
+        let s = similarity(&a, &b, &offsets, &cfg);
+        assert_eq!(s.geometric, 1.0);
+        assert_eq!(s.visual, 0.5);
+        assert!((s.total - (cfg.w_geo + 0.5 * cfg.w_vis + 0.5 * cfg.w_text)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn association_picks_best_overlapping_object_or_none() {
+        let cfg = AssociationConfig::default();
+        let mut objects = BTreeMap::new();
+        objects.insert(1, obj(line(0, 10), vec![1.0, 0.0]));
+        objects.insert(2, obj(line(4, 10), vec![0.0, 1.0]));
+        objects.insert(3, obj(line(100, 10), vec![1.0, 0.0]));
+        let boxes: BTreeMap<u32, KeyBox> = objects
+            .iter()
+            .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
+            .collect();
+        let dets = vec![
+            obj(line(2, 8), vec![1.0, 0.0]),    // overlaps 1 and 2, looks like 1
+            obj(line(50, 8), vec![1.0, 0.0]),   // overlaps nothing: new object
+            obj(line(100, 8), vec![-1.0, 0.0]), // overlaps 3 but looks opposite
+        ];
+        let det_boxes: Vec<Option<KeyBox>> = dets.iter().map(|d| d.key_bounds()).collect();
+        let out = associate(&dets, &det_boxes, &objects, &boxes, 0.01, &cfg);
+        assert_eq!(out[0].map(|(id, _)| id), Some(1));
+        assert_eq!(out[1], None);
+        // geo 1, vis 0, text 0: 0.5 < δ_sim 0.75.
+        assert_eq!(out[2], None);
+    }
+
+    #[test]
+    fn merge_pass_pairs_each_object_once() {
+        let cfg = AssociationConfig::default();
+        let mut objects = BTreeMap::new();
+        objects.insert(1, obj(line(0, 20), vec![1.0, 0.0]));
+        objects.insert(2, obj(line(5, 5), vec![1.0, 0.0])); // a fragment of 1
+        objects.insert(3, obj(line(8, 5), vec![1.0, 0.0])); // another fragment of 1
+        objects.insert(4, obj(line(60, 5), vec![1.0, 0.0])); // far away
+        let boxes: BTreeMap<u32, KeyBox> = objects
+            .iter()
+            .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
+            .collect();
+        let pairs = merge_candidates(&objects, &boxes, 0.01, &cfg);
+        assert_eq!(
+            pairs.len(),
+            1,
+            "object 1 takes part in one merge per pass: {pairs:?}"
+        );
+        assert_eq!((pairs[0].0, pairs[0].1), (1, 2));
+    }
+}
