@@ -3,6 +3,8 @@
 
 pub mod association;
 pub mod footprint;
+pub mod map;
 pub mod object;
 pub mod obsolete;
 pub mod scene_graph;
+pub mod store;

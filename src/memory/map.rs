@@ -1,0 +1,282 @@
+//! The object map: every object of the memory, its id allocator, the floor alignment that was
+//! applied to the input poses, and the map-wide passes (merge, filter, voxel ownership).
+
+use super::association::{KeyBox, merge_candidates};
+use super::object::{MapObject, VoxelKey};
+use super::scene_graph::ObjectGeometry;
+use crate::config::AssociationConfig;
+use crate::geometry::math::{Iso3, Real};
+use std::collections::{BTreeMap, BTreeSet};
+
+/// The object-centric voxel map.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObjectMap {
+    /// Voxel edge, metres.
+    pub voxel_size: Real,
+    pub objects: BTreeMap<u32, MapObject>,
+    /// The next id handed out; ids are never reused, so an id names one object for life.
+    pub next_id: u32,
+    /// `map_from_input`: the floor alignment applied to every input pose.
+    pub floor_alignment: Iso3,
+}
+
+/// Why objects were dropped by the end-of-build filters.
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FilterCounts {
+    pub too_few_voxels: usize,
+    pub too_few_detections: usize,
+}
+
+impl ObjectMap {
+    /// An empty map.
+    pub fn new(voxel_size: Real) -> Self {
+        Self {
+            voxel_size,
+            objects: BTreeMap::new(),
+            next_id: 1,
+            floor_alignment: Iso3::identity(),
+        }
+    }
+
+    /// Adds an object under a fresh id and returns it.
+    pub fn insert_new(&mut self, mut object: MapObject) -> u32 {
+        let id = self.next_id;
+        self.next_id += 1;
+        object.id = id;
+        self.objects.insert(id, object);
+        id
+    }
+
+    /// Key bounds of every non-empty object.
+    pub fn boxes(&self) -> BTreeMap<u32, KeyBox> {
+        self.objects
+            .iter()
+            .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
+            .collect()
+    }
+
+    /// Total number of voxels over all objects.
+    pub fn voxel_count(&self) -> usize {
+        self.objects.values().map(|o| o.voxels.len()).sum()
+    }
+
+    /// Merge pass: repeatedly fuses the most similar pairs above `merge_similarity` until none
+    /// is left. The object with more detections survives and keeps its id (ties: lower id).
+    /// Returns how many merges were made.
+    pub fn merge_pass(&mut self, cfg: &AssociationConfig) -> usize {
+        let mut merges = 0;
+        loop {
+            let boxes = self.boxes();
+            let pairs = merge_candidates(&self.objects, &boxes, self.voxel_size, cfg);
+            if pairs.is_empty() {
+                return merges;
+            }
+            for (a, b, _) in pairs {
+                let (keep, gone) = {
+                    let (oa, ob) = (&self.objects[&a], &self.objects[&b]);
+                    if ob.n_detections > oa.n_detections {
+                        (b, a)
+                    } else {
+                        (a, b)
+                    }
+                };
+                if let Some(g) = self.objects.remove(&gone)
+                    && let Some(k) = self.objects.get_mut(&keep)
+                {
+                    k.fuse(&g);
+                    merges += 1;
+                }
+            }
+        }
+    }
+
+    /// Drops objects with too few voxels or detections.
+    pub fn filter(&mut self, min_voxels: u32, min_detections: u32) -> FilterCounts {
+        let mut counts = FilterCounts::default();
+        self.objects.retain(|_, o| {
+            if (o.voxels.len() as u32) < min_voxels {
+                counts.too_few_voxels += 1;
+                false
+            } else if o.n_detections < min_detections {
+                counts.too_few_detections += 1;
+                false
+            } else {
+                true
+            }
+        });
+        counts
+    }
+
+    /// Gives every voxel claimed by several non-part objects to one of them: the object that
+    /// observed it most often, then the more confident object, then the lower id. (The
+    /// original code looked the winner up with an index into a filtered list, so a voxel
+    /// could go to the wrong object; here the decision is made per voxel over the claimants
+    /// themselves.) Returns how many voxels changed hands.
+    pub fn resolve_shared_voxels(&mut self, part_classes: &[String]) -> usize {
+        let mut claims: BTreeMap<VoxelKey, Vec<(u32, u32, Real)>> = BTreeMap::new();
+        for (id, o) in &self.objects {
+            if part_classes.iter().any(|c| c == &o.class) {
+                continue;
+            }
+            let conf = o.confidence();
+            for (k, v) in &o.voxels {
+                claims.entry(*k).or_default().push((*id, v.count, conf));
+            }
+        }
+        let mut losers: BTreeMap<u32, Vec<VoxelKey>> = BTreeMap::new();
+        for (k, c) in claims.iter().filter(|(_, c)| c.len() > 1) {
+            let Some(winner) = c
+                .iter()
+                .max_by(|a, b| a.1.cmp(&b.1).then(a.2.total_cmp(&b.2)).then(b.0.cmp(&a.0)))
+                .map(|w| w.0)
+            else {
+                continue;
+            };
+            for (id, _, _) in c.iter().filter(|x| x.0 != winner) {
+                losers.entry(*id).or_default().push(*k);
+            }
+        }
+        let mut moved = 0;
+        for (id, keys) in losers {
+            if let Some(o) = self.objects.get_mut(&id) {
+                for k in keys {
+                    o.voxels.remove(&k);
+                    moved += 1;
+                }
+            }
+        }
+        moved
+    }
+
+    /// Sorted voxel keys per object, for the scene graph.
+    pub fn sorted_keys(&self) -> BTreeMap<u32, Vec<VoxelKey>> {
+        self.objects
+            .iter()
+            .map(|(id, o)| (*id, o.voxels.keys().copied().collect()))
+            .collect()
+    }
+
+    /// The objects as the scene graph sees them (`keys` from [`Self::sorted_keys`]).
+    pub fn graph_input<'a>(
+        &'a self,
+        keys: &'a BTreeMap<u32, Vec<VoxelKey>>,
+    ) -> Vec<ObjectGeometry<'a>> {
+        self.objects
+            .iter()
+            .filter_map(|(id, o)| {
+                keys.get(id).map(|k| ObjectGeometry {
+                    id: *id,
+                    class: o.class.as_str(),
+                    keys: k,
+                })
+            })
+            .collect()
+    }
+
+    /// Ids of objects whose class is in `classes`.
+    pub fn ids_of_classes(&self, classes: &[String]) -> BTreeSet<u32> {
+        self.objects
+            .iter()
+            .filter(|(_, o)| classes.contains(&o.class))
+            .map(|(id, _)| *id)
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::memory::object::Voxel;
+
+    fn obj(class: &str, keys: &[VoxelKey], count: u32, n_det: u32, score: f32) -> MapObject {
+        MapObject {
+            id: 0,
+            class: class.into(),
+            class_votes: BTreeMap::from([(class.into(), n_det)]),
+            voxels: keys
+                .iter()
+                .map(|k| {
+                    (
+                        *k,
+                        Voxel {
+                            rgb: [9, 9, 9],
+                            count,
+                        },
+                    )
+                })
+                .collect(),
+            image_feature: vec![1.0, 0.0],
+            text_feature: vec![1.0, 0.0],
+            n_detections: n_det,
+            score_sum: score * n_det as f32,
+        }
+    }
+
+    #[test]
+    fn ids_are_never_reused() {
+        let mut m = ObjectMap::new(0.01);
+        let a = m.insert_new(obj("mug", &[[0, 0, 0]], 1, 1, 0.5));
+        m.objects.remove(&a);
+        let b = m.insert_new(obj("mug", &[[0, 0, 0]], 1, 1, 0.5));
+        assert_eq!((a, b), (1, 2));
+    }
+
+    #[test]
+    fn shared_voxels_go_to_the_most_observed_claimant() {
+        let mut m = ObjectMap::new(0.01);
+        // Three claimants of voxel [5,0,0]; the third (index 2 in any filtered list) wins by
+        // count even though it has the lowest confidence and the highest id.
+        let a = m.insert_new(obj("table", &[[5, 0, 0], [6, 0, 0]], 2, 5, 0.9));
+        let b = m.insert_new(obj("mug", &[[5, 0, 0], [4, 0, 0]], 3, 5, 0.8));
+        let c = m.insert_new(obj("book", &[[5, 0, 0], [7, 0, 0]], 7, 5, 0.3));
+        let h = m.insert_new(obj("handle", &[[5, 0, 0]], 99, 5, 0.9));
+        let moved = m.resolve_shared_voxels(&["handle".to_string()]);
+        assert_eq!(moved, 2);
+        assert!(!m.objects[&a].voxels.contains_key(&[5, 0, 0]));
+        assert!(!m.objects[&b].voxels.contains_key(&[5, 0, 0]));
+        assert!(m.objects[&c].voxels.contains_key(&[5, 0, 0]));
+        assert!(
+            m.objects[&h].voxels.contains_key(&[5, 0, 0]),
+            "parts may overlap"
+        );
+        // Ties on count go to the more confident object.
+        let mut m = ObjectMap::new(0.01);
+        let lo = m.insert_new(obj("a", &[[0, 0, 0]], 1, 1, 0.2));
+        let hi = m.insert_new(obj("b", &[[0, 0, 0]], 1, 1, 0.7));
+        m.resolve_shared_voxels(&[]);
+        assert!(m.objects[&lo].voxels.is_empty());
+        assert_eq!(m.objects[&hi].voxels.len(), 1);
+    }
+
+    #[test]
+    fn filter_counts_reasons() {
+        let mut m = ObjectMap::new(0.01);
+        let many: Vec<VoxelKey> = (0..20).map(|x| [x, 0, 0]).collect();
+        m.insert_new(obj("a", &many, 1, 5, 0.5));
+        m.insert_new(obj("b", &many[..3], 1, 5, 0.5));
+        m.insert_new(obj("c", &many, 1, 2, 0.5));
+        let counts = m.filter(10, 3);
+        assert_eq!(
+            counts,
+            FilterCounts {
+                too_few_voxels: 1,
+                too_few_detections: 1
+            }
+        );
+        assert_eq!(m.objects.len(), 1);
+    }
+
+    #[test]
+    fn merge_pass_fuses_fragments_into_the_stronger_object() {
+        let mut m = ObjectMap::new(0.01);
+        let big: Vec<VoxelKey> = (0..30).map(|x| [x, 0, 0]).collect();
+        let a = m.insert_new(obj("mug", &big[..10], 1, 2, 0.5));
+        let b = m.insert_new(obj("mug", &big, 1, 6, 0.5));
+        let c = m.insert_new(obj("mug", &big[20..], 1, 1, 0.5));
+        let merges = m.merge_pass(&AssociationConfig::default());
+        assert_eq!(merges, 2);
+        assert_eq!(m.objects.keys().copied().collect::<Vec<_>>(), vec![b]);
+        assert_eq!(m.objects[&b].n_detections, 9);
+        assert!(!m.objects.contains_key(&a) && !m.objects.contains_key(&c));
+    }
+}
