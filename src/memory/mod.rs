@@ -3,6 +3,7 @@
 
 pub mod association;
 pub mod footprint;
+pub mod graph_json;
 pub mod map;
 pub mod object;
 pub mod obsolete;
