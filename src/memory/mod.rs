@@ -2,6 +2,7 @@
 //! over them. Pure algorithms: no I/O (the SQLite store is the only adapter, in `store`).
 
 pub mod association;
+pub mod floor;
 pub mod footprint;
 pub mod graph_json;
 pub mod map;

@@ -11,8 +11,7 @@ use parry3d::shape::ConvexPolyhedron;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 
-/// Integer voxel coordinates; the voxel centre is `key * voxel_size`.
-pub type VoxelKey = [i32; 3];
+pub use crate::geometry::voxel::VoxelKey;
 
 /// The kinds of relation (DESIGN §4: "on", "belong", "inside").
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
