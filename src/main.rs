@@ -29,6 +29,26 @@ enum Command {
     /// Check or print configuration.
     #[command(subcommand)]
     Config(ConfigCommand),
+    /// Inspect ROS 2 MCAP bags.
+    #[command(subcommand)]
+    Bag(BagCommand),
+}
+
+#[derive(Subcommand, Debug)]
+enum BagCommand {
+    /// List topics, types, message counts, time range and compression (like `ros2 bag info`).
+    Info(BagFileArgs),
+    /// Count the synchronised RGB-D frames and the skipped colour images by reason.
+    Frames(BagFileArgs),
+}
+
+#[derive(Args, Debug)]
+struct BagFileArgs {
+    /// The .mcap file.
+    file: PathBuf,
+    /// Print one JSON document instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -109,7 +129,75 @@ fn run(cli: Cli) -> Result<(), Failure> {
             print!("{}", config.to_toml());
             Ok(())
         }
+        Command::Bag(BagCommand::Info(args)) => bag_info(&args),
+        Command::Bag(BagCommand::Frames(args)) => {
+            let config = load_config(&cli.config)?;
+            bag_frames(&args, &config)
+        }
     }
+}
+
+fn bag_context(file: &std::path::Path) -> String {
+    format!("bag {}", file.display())
+}
+
+fn bag_info(args: &BagFileArgs) -> Result<(), Failure> {
+    let reader = dovsg::bag::BagReader::open(&args.file)
+        .with_context(|| bag_context(&args.file))
+        .map_err(Failure::input)?;
+    let info = reader.info();
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&info).context("JSON output")?
+        );
+    } else {
+        print!("{info}");
+    }
+    Ok(())
+}
+
+fn bag_frames(args: &BagFileArgs, config: &Config) -> Result<(), Failure> {
+    let reader = dovsg::bag::BagReader::open(&args.file)
+        .with_context(|| bag_context(&args.file))
+        .map_err(Failure::input)?;
+    let mut sync = dovsg::bag::FrameSync::new(&reader, config)
+        .with_context(|| bag_context(&args.file))
+        .map_err(Failure::input)?;
+    for frame in sync.by_ref() {
+        frame
+            .with_context(|| bag_context(&args.file))
+            .map_err(Failure::input)?;
+    }
+    let stats = *sync.stats();
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&stats).context("JSON output")?
+        );
+    } else {
+        let s = &stats.skipped;
+        println!("frames: {}", stats.frames);
+        println!("skipped: {}", s.total());
+        for (name, n) in [
+            ("no_camera_info", s.no_camera_info),
+            ("bad_color", s.bad_color),
+            ("no_depth", s.no_depth),
+            ("bad_depth", s.bad_depth),
+            ("size_mismatch", s.size_mismatch),
+            ("bad_camera_info", s.bad_camera_info),
+            ("no_transform", s.no_transform),
+        ] {
+            println!("  {name}: {n}");
+        }
+        println!(
+            "frames_without_detections: {}",
+            stats.frames_without_detections
+        );
+        println!("bad_transforms: {}", stats.bad_transforms);
+        println!("bad_messages: {}", stats.bad_messages);
+    }
+    Ok(())
 }
 
 fn load_config(path: &Option<PathBuf>) -> Result<Config, Failure> {
