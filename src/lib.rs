@@ -4,6 +4,8 @@
 //! Modules mirror the pipeline of `DESIGN.md`: pure algorithm cores (`geometry`, ...) and
 //! adapters at the edge. Binaries and scripts use this library through `main.rs`.
 
+pub mod bag;
 pub mod config;
 pub mod geometry;
 pub mod memory;
+pub mod msg;
