@@ -124,7 +124,10 @@ fn bag_round_trip(
                 prop_assert_eq!(&got, &$sent);
                 let ti = info.topics.iter().find(|x| x.topic == $topic);
                 prop_assert_eq!(ti.map(|x| x.count), Some($sent.len() as u64));
-                prop_assert_eq!(ti.map(|x| x.type_name.as_str()), Some(<$ty as RosMessage>::TYPE_NAME));
+                prop_assert_eq!(
+                    ti.map(|x| x.type_name.as_str()),
+                    Some(<$ty as RosMessage>::TYPE_NAME)
+                );
             }
         };
     }
@@ -174,7 +177,10 @@ fn every_type_survives_a_bag() -> Result<(), Box<dyn std::error::Error>> {
     let dir = tempfile::tempdir()?;
     macro_rules! one {
         ($strategy:expr, $ty:ty) => {{
-            let m: $ty = $strategy.new_tree(&mut runner).map_err(|e| e.to_string())?.current();
+            let m: $ty = $strategy
+                .new_tree(&mut runner)
+                .map_err(|e| e.to_string())?
+                .current();
             for comp in [Compression::None, Compression::Zstd, Compression::Lz4] {
                 let path = dir.path().join("one.mcap");
                 let mut w = BagWriter::create(&path, comp)?;
@@ -183,7 +189,12 @@ fn every_type_survives_a_bag() -> Result<(), Box<dyn std::error::Error>> {
                 w.finish()?;
                 let r = BagReader::open(&path)?;
                 let got: Vec<(u64, $ty)> = r.read::<$ty>("/x")?.collect::<Result<_, _>>()?;
-                assert_eq!(got, vec![(4, m.clone()), (5, m.clone())], "{}", <$ty as RosMessage>::TYPE_NAME);
+                assert_eq!(
+                    got,
+                    vec![(4, m.clone()), (5, m.clone())],
+                    "{}",
+                    <$ty as RosMessage>::TYPE_NAME
+                );
             }
         }};
     }

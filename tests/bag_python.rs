@@ -45,10 +45,18 @@ fn python_reads_every_type_dovsg_writes() -> Result<(), Box<dyn std::error::Erro
             ($strategy:expr, $ty:ty) => {{
                 let topic = format!("/t/{}", <$ty as RosMessage>::TYPE_NAME.replace('/', "_"));
                 for _ in 0..3 {
-                    let m: $ty = $strategy.new_tree(&mut runner).map_err(|e| e.to_string())?.current();
+                    let m: $ty = $strategy
+                        .new_tree(&mut runner)
+                        .map_err(|e| e.to_string())?
+                        .current();
                     t += 1;
                     w.write(&topic, &m, t)?;
-                    expected.push((topic.clone(), <$ty as RosMessage>::TYPE_NAME, t, serde_json::to_value(&m)?));
+                    expected.push((
+                        topic.clone(),
+                        <$ty as RosMessage>::TYPE_NAME,
+                        t,
+                        serde_json::to_value(&m)?,
+                    ));
                 }
             }};
         }
@@ -113,13 +121,18 @@ fn python_reads_every_type_dovsg_writes() -> Result<(), Box<dyn std::error::Erro
         }
         for (topic, c) in dump["channels"].as_object().ok_or("channels")? {
             assert_eq!(c["message_encoding"], "cdr", "{topic}");
-            let qos = c["metadata"]["offered_qos_profiles"].as_str().ok_or("qos")?;
+            let qos = c["metadata"]["offered_qos_profiles"]
+                .as_str()
+                .ok_or("qos")?;
             assert!(qos.starts_with("- history: 3\n"), "{topic}: {qos}");
         }
         let meta = dump["metadata"]["rosbag2"]["serialized_metadata"]
             .as_str()
             .ok_or("rosbag2 metadata record")?;
-        assert!(meta.contains(&format!("message_count: {}\n", expected.len())), "{meta}");
+        assert!(
+            meta.contains(&format!("message_count: {}\n", expected.len())),
+            "{meta}"
+        );
         assert!(meta.starts_with("version: 8\nstorage_identifier: mcap\n"));
     }
     Ok(())
@@ -167,7 +180,12 @@ fn dovsg_reads_what_python_writes() -> Result<(), Box<dyn std::error::Error>> {
             .next()
             .ok_or("image")??;
         let rgb = dovsg::bag::image::rgb_from_msg(&img)?;
-        assert_eq!(rgb.data, [0, 1, 2, 3, 4, 5, 6, 7, 8, 11, 12, 13, 14, 15, 16, 17, 18, 19]);
+        assert_eq!(
+            rgb.data,
+            [
+                0, 1, 2, 3, 4, 5, 6, 7, 8, 11, 12, 13, 14, 15, 16, 17, 18, 19
+            ]
+        );
     }
     Ok(())
 }

@@ -102,7 +102,16 @@ fn map_file(path: &Path) -> Result<Mmap, BagError> {
 impl BagReader {
     /// Opens a bag: through its summary when it has a usable one, else by a linear scan.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, BagError> {
-        let path = path.as_ref();
+        Self::open_with(path.as_ref(), false)
+    }
+
+    /// Opens a bag by a linear scan even when its summary is intact (to check a summary
+    /// against the data, or to recover a file whose summary is wrong).
+    pub fn open_linear(path: impl AsRef<Path>) -> Result<Self, BagError> {
+        Self::open_with(path.as_ref(), true)
+    }
+
+    fn open_with(path: &Path, linear: bool) -> Result<Self, BagError> {
         let map = map_file(path)?;
         if map.is_empty() {
             return Err(BagError::Empty {
@@ -127,9 +136,13 @@ impl BagReader {
             entries: Vec::new(),
             recovery: None,
         };
-        match reader.load_summary() {
-            Ok(()) => {}
-            Err(why) => reader.scan(why)?,
+        let indexed = if linear {
+            Err("a linear scan was asked for")
+        } else {
+            reader.load_summary()
+        };
+        if let Err(why) = indexed {
+            reader.scan(why)?;
         }
         reader.entries.sort_by_key(|e| e.start_time);
         Ok(reader)
@@ -313,7 +326,22 @@ impl BagReader {
         let mut buf = Vec::new();
         let mut pos = mcap::MAGIC.len();
         let mut intact_records = 0usize;
+        // After the data-end record only the summary follows; its schema and channel records
+        // still name channels that never got a message.
+        let mut data_end: Option<usize> = None;
         let (stopped_at, stop_reason, clean) = loop {
+            if let Some(end) = data_end {
+                match records::next_record(&self.map, pos) {
+                    Next::Record(rec) if rec.opcode != OP_FOOTER => {
+                        if matches!(rec.opcode, OP_SCHEMA | OP_CHANNEL) {
+                            scan.definition(rec.opcode, rec.body);
+                        }
+                        pos = rec.offset + 9 + rec.body.len();
+                        continue;
+                    }
+                    _ => break (end as u64, "reached the data-end record", true),
+                }
+            }
             match records::next_record(&self.map, pos) {
                 Next::End => break (pos as u64, "the file ends without a data-end record", false),
                 Next::Truncated { opcode, body } => {
@@ -378,9 +406,8 @@ impl BagReader {
                             }
                             None => scan.bad_chunks.push((rec.offset as u64, ChunkFault::Parse)),
                         },
-                        OP_DATA_END | OP_FOOTER => {
-                            break (pos as u64, "reached the data-end record", true);
-                        }
+                        OP_DATA_END => data_end = Some(pos),
+                        OP_FOOTER => break (pos as u64, "reached the footer", true),
                         _ => {}
                     }
                     pos = rec.offset + 9 + rec.body.len();

@@ -33,7 +33,10 @@ fn schema_text_lists_dependencies_once_depth_first_in_name_order() {
     assert!(text.starts_with("geometry_msgs/TransformStamped[] transforms\n"));
     assert_eq!(DEFINITION_SEPARATOR.len(), 80);
     assert!(DEFINITION_SEPARATOR.chars().all(|c| c == '='));
-    assert_eq!(short_type_name("sensor_msgs/msg/Image"), "sensor_msgs/Image");
+    assert_eq!(
+        short_type_name("sensor_msgs/msg/Image"),
+        "sensor_msgs/Image"
+    );
 }
 
 #[test]
@@ -53,10 +56,14 @@ fn string_and_header_bytes_match_hand_computed_cdr() -> Result<(), MsgError> {
     };
     assert_eq!(
         encode(&h)?,
-        vec![0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 4, 0, 0, 0, b'm', b'a', b'p', 0]
+        vec![
+            0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 4, 0, 0, 0, b'm', b'a', b'p', 0
+        ]
     );
     // The same header, big-endian.
-    let be = [0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 4, b'm', b'a', b'p', 0];
+    let be = [
+        0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 4, b'm', b'a', b'p', 0,
+    ];
     assert_eq!(decode::<Header>(&be)?, h);
     Ok(())
 }

@@ -14,7 +14,13 @@ use proptest::collection::vec;
 use proptest::prelude::*;
 
 pub fn f64s() -> impl Strategy<Value = f64> {
-    prop_oneof![-1e6f64..1e6, Just(0.0), Just(-0.0), Just(1e-300), Just(f64::MAX)]
+    prop_oneof![
+        -1e6f64..1e6,
+        Just(0.0),
+        Just(-0.0),
+        Just(1e-300),
+        Just(f64::MAX)
+    ]
 }
 
 pub fn f32s() -> impl Strategy<Value = f32> {
