@@ -192,3 +192,182 @@ prop_compose! {
 prop_compose! {
     pub fn marker_array()(markers in vec(marker(), 0..3)) -> MarkerArray { MarkerArray { markers } }
 }
+
+/// What the synthetic RGB-D bag holds.
+pub struct SceneOptions {
+    pub frames: u64,
+    pub camera_info: bool,
+    pub tf: bool,
+    pub detections: bool,
+    /// Depth stamp offset from colour, ns.
+    pub depth_offset_ns: i64,
+    /// Every `drop_depth_every`-th frame has no depth (0 = never).
+    pub drop_depth_every: u64,
+    /// Bytes of padding at the end of each colour row.
+    pub row_padding: u32,
+}
+
+impl Default for SceneOptions {
+    fn default() -> Self {
+        Self {
+            frames: 10,
+            camera_info: true,
+            tf: true,
+            detections: true,
+            depth_offset_ns: 0,
+            drop_depth_every: 0,
+            row_padding: 0,
+        }
+    }
+}
+
+pub const W: u32 = 8;
+pub const H: u32 = 6;
+pub const T0: u64 = 1_700_000_000_000_000_000;
+pub const PERIOD: u64 = 33_333_333;
+
+pub fn stamp(t: u64) -> Header {
+    Header {
+        stamp: Time::from_nanos(t),
+        frame_id: "camera_color_optical_frame".into(),
+    }
+}
+
+/// The base moves along x at 0.5 m/s and turns at 0.2 rad/s; its true pose at `t`.
+pub fn base_pose(t: u64) -> (f64, f64) {
+    let s = (t - T0) as f64 * 1e-9;
+    (0.5 * s, 0.2 * s)
+}
+
+pub fn tf_at(parent: &str, child: &str, t: u64, x: f64, z: f64, yaw: f64) -> TransformStamped {
+    TransformStamped {
+        header: Header {
+            stamp: Time::from_nanos(t),
+            frame_id: parent.into(),
+        },
+        child_frame_id: child.into(),
+        transform: Transform {
+            translation: Vector3 { x, y: 0.0, z },
+            rotation: Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: (yaw / 2.0).sin(),
+                w: (yaw / 2.0).cos(),
+            },
+        },
+    }
+}
+
+/// Writes the scene; frame i is colour pixel value (i, u, v), depth (1000 + i) mm, mask with
+/// id 1 on the left half.
+pub fn write_scene(path: &std::path::Path, o: &SceneOptions) -> Result<(), dovsg::bag::BagError> {
+    use dovsg::bag::{BagWriter, Compression};
+    let mut w = BagWriter::create(path, Compression::Zstd)?;
+    let cfg = dovsg::config::TopicsConfig::default();
+    if o.tf {
+        let st = TFMessage {
+            transforms: vec![
+                tf_at("map", "odom", T0, 1.0, 0.0, 0.0),
+                tf_at("base_link", "camera_color_optical_frame", T0, 0.0, 1.5, 0.0),
+            ],
+        };
+        w.write(&cfg.tf_static, &st, T0)?;
+    }
+    let end = T0 + o.frames * PERIOD + 200_000_000;
+    let mut tf_t = T0;
+    for i in 0..o.frames {
+        let t = T0 + (i + 1) * PERIOD;
+        // tf at 10 Hz up to the frame, so every frame is bracketed by samples.
+        while o.tf && tf_t <= t + 100_000_000 && tf_t <= end {
+            let (x, yaw) = base_pose(tf_t);
+            let m = TFMessage {
+                transforms: vec![tf_at("odom", "base_link", tf_t, x, 0.0, yaw)],
+            };
+            w.write(&cfg.tf, &m, tf_t)?;
+            tf_t += 100_000_000;
+        }
+        if o.camera_info {
+            let ci = CameraInfo {
+                header: stamp(t),
+                width: W,
+                height: H,
+                distortion_model: "plumb_bob".into(),
+                d: vec![0.0; 5],
+                k: [4.0, 0.0, 3.5, 0.0, 4.0, 2.5, 0.0, 0.0, 1.0],
+                ..CameraInfo::default()
+            };
+            w.write(&cfg.camera_info, &ci, t)?;
+        }
+        let step = W * 3 + o.row_padding;
+        let mut data = vec![0u8; (step * H) as usize];
+        for v in 0..H {
+            for u in 0..W {
+                let p = (v * step + u * 3) as usize;
+                data[p..p + 3].copy_from_slice(&[i as u8, u as u8, v as u8]);
+            }
+        }
+        let rgb = Image {
+            header: stamp(t),
+            height: H,
+            width: W,
+            encoding: "rgb8".into(),
+            is_bigendian: 0,
+            step,
+            data,
+        };
+        w.write(&cfg.color, &rgb, t)?;
+        if o.drop_depth_every == 0 || (i + 1) % o.drop_depth_every != 0 {
+            let dt = (t as i64 + o.depth_offset_ns) as u64;
+            let mm = (1000 + i) as u16;
+            let depth = Image {
+                header: stamp(dt),
+                height: H,
+                width: W,
+                encoding: "16UC1".into(),
+                is_bigendian: 0,
+                step: W * 2,
+                data: (0..W * H).flat_map(|_| mm.to_le_bytes()).collect(),
+            };
+            w.write(&cfg.depth, &depth, t + 1000)?;
+        }
+        if o.detections {
+            let det = Detection2DArray {
+                header: stamp(t),
+                detections: vec![Detection2D {
+                    header: stamp(t),
+                    results: vec![ObjectHypothesisWithPose {
+                        hypothesis: ObjectHypothesis {
+                            class_id: "mug".into(),
+                            score: 0.9,
+                        },
+                        pose: PoseWithCovariance::default(),
+                    }],
+                    bbox: BoundingBox2D {
+                        center: Pose2D {
+                            position: Point2D { x: 1.5, y: 2.5 },
+                            theta: 0.0,
+                        },
+                        size_x: 4.0,
+                        size_y: 6.0,
+                    },
+                    id: "1".into(),
+                }],
+            };
+            w.write(&cfg.detections, &det, t + 2000)?;
+            let mask: Vec<u8> = (0..W * H)
+                .flat_map(|p| (if p % W < W / 2 { 1u16 } else { 0 }).to_le_bytes())
+                .collect();
+            let mimg = Image {
+                header: stamp(t),
+                height: H,
+                width: W,
+                encoding: "mono16".into(),
+                is_bigendian: 0,
+                step: W * 2,
+                data: mask,
+            };
+            w.write(&cfg.detection_masks, &mimg, t + 2000)?;
+        }
+    }
+    w.finish()
+}
