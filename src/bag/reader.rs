@@ -69,11 +69,28 @@ struct Entry {
     source: Source,
 }
 
+/// The bytes of a bag: a read-only map of the file, or a buffer already in memory.
+#[derive(Debug)]
+enum Storage {
+    Map(Mmap),
+    Bytes(Vec<u8>),
+}
+
+impl std::ops::Deref for Storage {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match self {
+            Storage::Map(m) => m,
+            Storage::Bytes(b) => b,
+        }
+    }
+}
+
 /// An open bag.
 #[derive(Debug)]
 pub struct BagReader {
     path: PathBuf,
-    map: Mmap,
+    map: Storage,
     profile: String,
     library: String,
     channels: BTreeMap<u16, ChannelInfo>,
@@ -111,8 +128,16 @@ impl BagReader {
         Self::open_with(path.as_ref(), true)
     }
 
+    /// Reads a bag held in memory (`name` is used in messages only).
+    pub fn from_bytes(name: impl Into<PathBuf>, data: Vec<u8>) -> Result<Self, BagError> {
+        Self::open_storage(&name.into(), Storage::Bytes(data), false)
+    }
+
     fn open_with(path: &Path, linear: bool) -> Result<Self, BagError> {
-        let map = map_file(path)?;
+        Self::open_storage(path, Storage::Map(map_file(path)?), linear)
+    }
+
+    fn open_storage(path: &Path, map: Storage, linear: bool) -> Result<Self, BagError> {
         if map.is_empty() {
             return Err(BagError::Empty {
                 path: path.to_path_buf(),
