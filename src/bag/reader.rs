@@ -69,11 +69,28 @@ struct Entry {
     source: Source,
 }
 
+/// The bytes of a bag: a read-only map of the file, or a buffer already in memory.
+#[derive(Debug)]
+enum Storage {
+    Map(Mmap),
+    Bytes(Vec<u8>),
+}
+
+impl std::ops::Deref for Storage {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match self {
+            Storage::Map(m) => m,
+            Storage::Bytes(b) => b,
+        }
+    }
+}
+
 /// An open bag.
 #[derive(Debug)]
 pub struct BagReader {
     path: PathBuf,
-    map: Mmap,
+    map: Storage,
     profile: String,
     library: String,
     channels: BTreeMap<u16, ChannelInfo>,
@@ -102,8 +119,25 @@ fn map_file(path: &Path) -> Result<Mmap, BagError> {
 impl BagReader {
     /// Opens a bag: through its summary when it has a usable one, else by a linear scan.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, BagError> {
-        let path = path.as_ref();
-        let map = map_file(path)?;
+        Self::open_with(path.as_ref(), false)
+    }
+
+    /// Opens a bag by a linear scan even when its summary is intact (to check a summary
+    /// against the data, or to recover a file whose summary is wrong).
+    pub fn open_linear(path: impl AsRef<Path>) -> Result<Self, BagError> {
+        Self::open_with(path.as_ref(), true)
+    }
+
+    /// Reads a bag held in memory (`name` is used in messages only).
+    pub fn from_bytes(name: impl Into<PathBuf>, data: Vec<u8>) -> Result<Self, BagError> {
+        Self::open_storage(&name.into(), Storage::Bytes(data), false)
+    }
+
+    fn open_with(path: &Path, linear: bool) -> Result<Self, BagError> {
+        Self::open_storage(path, Storage::Map(map_file(path)?), linear)
+    }
+
+    fn open_storage(path: &Path, map: Storage, linear: bool) -> Result<Self, BagError> {
         if map.is_empty() {
             return Err(BagError::Empty {
                 path: path.to_path_buf(),
@@ -127,9 +161,13 @@ impl BagReader {
             entries: Vec::new(),
             recovery: None,
         };
-        match reader.load_summary() {
-            Ok(()) => {}
-            Err(why) => reader.scan(why)?,
+        let indexed = if linear {
+            Err("a linear scan was asked for")
+        } else {
+            reader.load_summary()
+        };
+        if let Err(why) = indexed {
+            reader.scan(why)?;
         }
         reader.entries.sort_by_key(|e| e.start_time);
         Ok(reader)
@@ -313,7 +351,22 @@ impl BagReader {
         let mut buf = Vec::new();
         let mut pos = mcap::MAGIC.len();
         let mut intact_records = 0usize;
+        // After the data-end record only the summary follows; its schema and channel records
+        // still name channels that never got a message.
+        let mut data_end: Option<usize> = None;
         let (stopped_at, stop_reason, clean) = loop {
+            if let Some(end) = data_end {
+                match records::next_record(&self.map, pos) {
+                    Next::Record(rec) if rec.opcode != OP_FOOTER => {
+                        if matches!(rec.opcode, OP_SCHEMA | OP_CHANNEL) {
+                            scan.definition(rec.opcode, rec.body);
+                        }
+                        pos = rec.offset + 9 + rec.body.len();
+                        continue;
+                    }
+                    _ => break (end as u64, "reached the data-end record", true),
+                }
+            }
             match records::next_record(&self.map, pos) {
                 Next::End => break (pos as u64, "the file ends without a data-end record", false),
                 Next::Truncated { opcode, body } => {
@@ -378,9 +431,8 @@ impl BagReader {
                             }
                             None => scan.bad_chunks.push((rec.offset as u64, ChunkFault::Parse)),
                         },
-                        OP_DATA_END | OP_FOOTER => {
-                            break (pos as u64, "reached the data-end record", true);
-                        }
+                        OP_DATA_END => data_end = Some(pos),
+                        OP_FOOTER => break (pos as u64, "reached the footer", true),
                         _ => {}
                     }
                     pos = rec.offset + 9 + rec.body.len();
