@@ -1,0 +1,169 @@
+//! Perception: the model kinds of DovSG as small traits (tagger, detector, segmenter, image and
+//! text embedders), the per-frame `Detection` type, the detection filters and the step that
+//! gives each detection its image and text features.
+//!
+//! Backends (DESIGN §6):
+//! - text: [`MiniLmEmbedder`] (all-MiniLM-L6-v2 run by candle, the default) and
+//!   [`HashedTextEmbedder`] (offline, exact class-name identity, no semantics);
+//!   [`CachedTextEmbedder`] wraps either, since class names are embedded over and over.
+//! - image: [`HistogramEmbedder`], a documented colour/texture stand-in (no CLIP weights can be
+//!   had here); [`embed_detections`] fuses masked and padded crops so CLIP can slot in.
+//! - detection and segmentation come from the `labels` backend (detections + masks read from
+//!   `/dovsg/detections` in a bag or live; lives in `labels.rs` beside these files) which yields
+//!   `Vec<Detection>` per frame directly; model backends (`onnx`) implement [`Tagger`],
+//!   [`Detector`] and [`Segmenter`] and are composed by [`detect_frame`].
+
+mod detection;
+mod embed;
+mod filter;
+mod histogram;
+mod minilm;
+mod text;
+
+pub use detection::{BoxDetection, BoxPx, Detection, Mask};
+pub use embed::{EmbedReport, ImageCrop, crop_box, detect_frame, embed_detections, fuse_features};
+pub use filter::{
+    FilterReport, filter_by_confidence, filter_by_mask_area, filter_frame, subtract_contained_masks,
+};
+pub use histogram::HistogramEmbedder;
+pub use minilm::{MiniLmEmbedder, resolve_model_dir};
+pub use text::{CachedTextEmbedder, HashedTextEmbedder, cosine, l2_normalize};
+
+use crate::config::{EmbeddingConfig, ImageBackend, TextBackend};
+use crate::geometry::image::RgbImage;
+use std::path::PathBuf;
+
+/// Why a model could not be loaded or run. Loading errors name the file (and tensor).
+#[derive(Debug, thiserror::Error)]
+pub enum PerceptionError {
+    #[error("model directory {path} does not exist (see models/README.md for how to fetch it)")]
+    ModelDirMissing { path: PathBuf },
+    #[error("model file {path} is missing (see models/README.md for how to fetch it)")]
+    ModelFileMissing { path: PathBuf },
+    #[error("cannot read model file {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("model config {path}: {reason}")]
+    ModelConfig { path: PathBuf, reason: String },
+    #[error("{path}: not a valid safetensors file: {reason}")]
+    Safetensors { path: PathBuf, reason: String },
+    #[error("{path}: tensor `{tensor}` is missing")]
+    TensorMissing { path: PathBuf, tensor: String },
+    #[error("{path}: tensor `{tensor}` has shape {found:?}, expected {expected:?}")]
+    TensorShape {
+        path: PathBuf,
+        tensor: String,
+        expected: Vec<usize>,
+        found: Vec<usize>,
+    },
+    #[error("{path}: tensor `{tensor}` has dtype {found}, expected F32, F16 or BF16")]
+    TensorDtype {
+        path: PathBuf,
+        tensor: String,
+        found: String,
+    },
+    #[error("tokenizer {path}: {reason}")]
+    Tokenizer { path: PathBuf, reason: String },
+    #[error("cannot tokenize text #{index}: {reason}")]
+    Tokenize { index: usize, reason: String },
+    #[error("{model}: {reason}")]
+    Inference { model: String, reason: String },
+    #[error("{what}: {found} values, expected {expected}")]
+    Dimension {
+        what: String,
+        expected: usize,
+        found: usize,
+    },
+    #[error("image crop #{index} has no pixels")]
+    EmptyCrop { index: usize },
+    #[error("{stage} returned {found} results for {expected} inputs")]
+    Count {
+        stage: String,
+        expected: usize,
+        found: usize,
+    },
+}
+
+/// Open-vocabulary tagging (RAM in DovSG): the class names present in an image.
+pub trait Tagger: Send + Sync {
+    fn tag(&self, image: &RgbImage) -> Result<Vec<String>, PerceptionError>;
+}
+
+/// Text-prompted box detection (Grounding DINO in DovSG).
+pub trait Detector: Send + Sync {
+    fn detect(
+        &self,
+        image: &RgbImage,
+        classes: &[String],
+    ) -> Result<Vec<BoxDetection>, PerceptionError>;
+}
+
+/// Box-prompted segmentation (SAM 2 in DovSG): one mask per box, in order.
+pub trait Segmenter: Send + Sync {
+    fn segment(&self, image: &RgbImage, boxes: &[BoxPx]) -> Result<Vec<Mask>, PerceptionError>;
+}
+
+/// Image features of crops (CLIP in DovSG): one unit vector of `dim()` values per crop.
+pub trait ImageEmbedder: Send + Sync {
+    /// A short name for logs and stored features (`histogram-v1`, ...).
+    fn name(&self) -> &str;
+    fn dim(&self) -> usize;
+    fn embed_crops(&self, crops: &[ImageCrop]) -> Result<Vec<Vec<f32>>, PerceptionError>;
+}
+
+/// Text features (CLIP text or a sentence model): one unit vector of `dim()` values per text.
+pub trait TextEmbedder: Send + Sync {
+    /// A short name for logs and stored features (`all-minilm-l6-v2`, `hashed-v1`).
+    fn name(&self) -> &str;
+    fn dim(&self) -> usize;
+    fn embed(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>, PerceptionError>;
+}
+
+/// The text embedder the config asks for, wrapped in the cache. `offline` forces the hashed
+/// fallback (`--offline`: exact class-name text features).
+pub fn text_embedder_from_config(
+    config: &EmbeddingConfig,
+    offline: bool,
+) -> Result<CachedTextEmbedder<Box<dyn TextEmbedder>>, PerceptionError> {
+    let inner: Box<dyn TextEmbedder> = match (offline, config.text_backend) {
+        (true, _) | (false, TextBackend::Hashed) => Box::new(HashedTextEmbedder::new()),
+        (false, TextBackend::Minilm) => Box::new(MiniLmEmbedder::load(
+            &resolve_model_dir(&config.text_model_dir),
+            config.text_batch_size,
+        )?),
+    };
+    Ok(CachedTextEmbedder::new(inner, config.text_cache_capacity))
+}
+
+/// The image embedder the config asks for.
+pub fn image_embedder_from_config(config: &EmbeddingConfig) -> Box<dyn ImageEmbedder> {
+    match config.image_backend {
+        ImageBackend::Histogram => Box::new(HistogramEmbedder::new()),
+    }
+}
+
+impl<T: TextEmbedder + ?Sized> TextEmbedder for Box<T> {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+    fn dim(&self) -> usize {
+        (**self).dim()
+    }
+    fn embed(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>, PerceptionError> {
+        (**self).embed(texts)
+    }
+}
+
+impl<T: ImageEmbedder + ?Sized> ImageEmbedder for Box<T> {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+    fn dim(&self) -> usize {
+        (**self).dim()
+    }
+    fn embed_crops(&self, crops: &[ImageCrop]) -> Result<Vec<Vec<f32>>, PerceptionError> {
+        (**self).embed_crops(crops)
+    }
+}
