@@ -6,6 +6,8 @@
 
 pub mod bag;
 pub mod config;
+pub mod executive;
 pub mod geometry;
 pub mod memory;
 pub mod msg;
+pub mod perception;

@@ -6,6 +6,7 @@ pub mod floor;
 pub mod footprint;
 pub mod graph_json;
 pub mod map;
+pub mod mapping;
 pub mod object;
 pub mod obsolete;
 pub mod scene_graph;

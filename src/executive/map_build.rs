@@ -1,0 +1,364 @@
+//! `dovsg map build`: a home-scan bag to a memory folder. Two passes over the bag: the first
+//! collects floor points for floor alignment, the second runs perception and mapping on every
+//! keyframe; then the scene graph, and one store transaction.
+
+use super::keyframes::KeyframeWriter;
+use super::{ExecError, StageTimes, peak_memory_bytes, progress_bar};
+use crate::bag::{BagReader, FrameSync, RgbdFrame, SyncStats};
+use crate::config::Config;
+use crate::geometry::math::{Iso3, Point3, Real};
+use crate::memory::floor::{FloorAlignment, align_from_all_points, align_from_floor_points};
+use crate::memory::graph_json::SceneGraphJson;
+use crate::memory::mapping::{KeyframeInput, MapBuilder, MappingStats};
+use crate::memory::scene_graph::SceneGraph;
+use crate::memory::store::{KeyframeRecord, Store, VersionKind};
+use crate::perception::labels::{LabelCounts, detections_from_labels};
+use crate::perception::{
+    CachedTextEmbedder, Detection, FilterReport, HistogramEmbedder, TextEmbedder, embed_detections,
+    filter_frame, text_embedder_from_config,
+};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// File name of the scene graph written beside the store.
+pub const SCENE_GRAPH_FILE: &str = "scene_graph.json";
+
+/// What `map build` is asked to do.
+#[derive(Clone, Debug)]
+pub struct BuildOptions {
+    pub bag: PathBuf,
+    pub memory: PathBuf,
+    /// Use the offline text embedder (exact class names) instead of the model.
+    pub offline: bool,
+    /// No progress bars.
+    pub quiet: bool,
+}
+
+/// Detection filter totals over a build (the per-frame [`FilterReport`]s added up).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct FilterTotals {
+    pub input: usize,
+    pub too_small: usize,
+    pub too_large: usize,
+    pub low_confidence: usize,
+    pub masks_trimmed: usize,
+    pub emptied_by_subtraction: usize,
+    pub no_mask_pixels_for_features: usize,
+    pub kept: usize,
+}
+
+impl FilterTotals {
+    fn add(&mut self, r: &FilterReport) {
+        self.input += r.input;
+        self.too_small += r.too_small;
+        self.too_large += r.too_large;
+        self.low_confidence += r.low_confidence;
+        self.masks_trimmed += r.masks_trimmed;
+        self.emptied_by_subtraction += r.emptied_by_subtraction;
+        self.kept += r.kept;
+    }
+}
+
+/// The summary `map build` prints (and, without the timings, stores with the version).
+#[derive(Clone, Debug, Serialize)]
+pub struct BuildReport {
+    pub bag: String,
+    pub memory: String,
+    pub version: u32,
+    pub sync: SyncStats,
+    pub keyframes: usize,
+    pub labels: LabelCounts,
+    pub filters: FilterTotals,
+    pub mapping: MappingStats,
+    pub floor: Option<FloorAlignment>,
+    pub objects: usize,
+    pub voxels: usize,
+    pub edges: usize,
+    pub text_features: String,
+    /// Wall time per stage, seconds (not stored: builds stay byte-identical).
+    pub stage_seconds: StageTimes,
+    pub peak_memory_mb: Option<f64>,
+    pub store_bytes: u64,
+    pub keyframes_bytes: u64,
+}
+
+/// The models of the perception stage that the bag does not provide.
+pub struct Models {
+    pub text: CachedTextEmbedder<Box<dyn TextEmbedder>>,
+    pub image: HistogramEmbedder,
+}
+
+impl Models {
+    /// The configured text model (or the offline fallback) and the image stand-in.
+    pub fn load(config: &Config, offline: bool) -> Result<Self, ExecError> {
+        Ok(Self {
+            text: text_embedder_from_config(&config.embedding, offline)?,
+            image: HistogramEmbedder::new(),
+        })
+    }
+}
+
+/// Detections of one frame through the labels backend, the 2D filters and the embedders.
+pub fn perceive(
+    frame: &RgbdFrame,
+    models: &Models,
+    config: &Config,
+    labels: &mut LabelCounts,
+    filters: &mut FilterTotals,
+) -> Result<Vec<Detection>, ExecError> {
+    let Some(fd) = &frame.detections else {
+        return Ok(Vec::new());
+    };
+    let raw = detections_from_labels(fd, frame.rgb.width, frame.rgb.height, labels);
+    let (mut kept, report) =
+        filter_frame(raw, frame.rgb.width, frame.rgb.height, &config.detection);
+    filters.add(&report);
+    let embedded = embed_detections(
+        &frame.rgb,
+        &mut kept,
+        &models.image,
+        &models.text,
+        &config.embedding,
+    )?;
+    filters.no_mask_pixels_for_features += embedded.no_pixels;
+    Ok(kept)
+}
+
+/// Floor points of one frame in the bag's world frame: pixels of `floor_class` detections
+/// (every `stride`-th row and column), or all depth pixels when `all` is set.
+fn floor_points(frame: &RgbdFrame, config: &Config, stride: u32, all: bool, out: &mut Vec<Point3>) {
+    let range = |z: Real| z >= config.camera.depth_min_m && z <= config.camera.depth_max_m;
+    let mut push = |u: u32, v: u32| {
+        if let Some(z) = frame.depth_m.get(u, v).filter(|z| range(*z)) {
+            let p = frame.camera.back_project(u as Real, v as Real, z);
+            out.push(frame.world_from_camera.transform_point(&p));
+        }
+    };
+    if all {
+        for v in (0..frame.depth_m.height).step_by(stride as usize) {
+            for u in (0..frame.depth_m.width).step_by(stride as usize) {
+                push(u, v);
+            }
+        }
+        return;
+    }
+    let Some(fd) = &frame.detections else {
+        return;
+    };
+    let ids: Vec<u16> = fd
+        .array
+        .detections
+        .iter()
+        .filter(|d| {
+            d.results
+                .iter()
+                .any(|r| r.hypothesis.class_id.trim() == config.map.floor_class)
+        })
+        .filter_map(|d| d.id.trim().parse::<u16>().ok())
+        .filter(|&id| id > 0)
+        .collect();
+    if ids.is_empty()
+        || fd.mask.width != frame.depth_m.width
+        || fd.mask.height != frame.depth_m.height
+    {
+        return;
+    }
+    for v in (0..fd.mask.height).step_by(stride as usize) {
+        for u in (0..fd.mask.width).step_by(stride as usize) {
+            if ids.contains(&fd.mask.get(u, v)) {
+                push(u, v);
+            }
+        }
+    }
+}
+
+/// Most floor points kept for RANSAC (a deterministic stride thins more).
+const MAX_FLOOR_POINTS: usize = 200_000;
+
+fn thin(points: Vec<Point3>) -> Vec<Point3> {
+    if points.len() <= MAX_FLOOR_POINTS {
+        return points;
+    }
+    let step = points.len().div_ceil(MAX_FLOOR_POINTS);
+    points.into_iter().step_by(step).collect()
+}
+
+/// Pass 1: the floor alignment of a bag, from floor detections or, without any, from the
+/// lowest horizontal plane of the keyframes' depth.
+pub fn estimate_floor(
+    reader: &BagReader,
+    config: &Config,
+) -> Result<Option<FloorAlignment>, ExecError> {
+    let mut floor = Vec::new();
+    let mut all = Vec::new();
+    let every = config.map.keyframe_every as usize;
+    for (i, frame) in FrameSync::new(reader, config)?.enumerate() {
+        let frame = frame?;
+        if i % every != 0 {
+            continue;
+        }
+        floor_points(&frame, config, 4, false, &mut floor);
+        if floor.is_empty() {
+            floor_points(&frame, config, 16, true, &mut all);
+        }
+    }
+    if !floor.is_empty() {
+        return Ok(align_from_floor_points(&thin(floor), &config.plane)?);
+    }
+    Ok(align_from_all_points(&thin(all), &config.plane)?)
+}
+
+/// Runs `map build`.
+pub fn build_map(config: &Config, opts: &BuildOptions) -> Result<BuildReport, ExecError> {
+    let mut times = StageTimes::default();
+    let reader = times.time("open bag", || BagReader::open(&opts.bag))?;
+    let color_count = reader
+        .info()
+        .topics
+        .iter()
+        .find(|t| t.topic == config.topics.color)
+        .map(|t| t.count)
+        .unwrap_or(0);
+    let models = times.time("load models", || Models::load(config, opts.offline))?;
+    let floor = times.time("floor alignment", || estimate_floor(&reader, config))?;
+    let map_from_world = floor
+        .as_ref()
+        .map(|f| f.map_from_input)
+        .unwrap_or_else(Iso3::identity);
+
+    let mut store = Store::open_or_create(&opts.memory)?;
+    if store.head()?.is_some() {
+        return Err(crate::memory::store::StoreError::AlreadyBuilt {
+            path: Store::file_in(&opts.memory),
+        }
+        .into());
+    }
+    let mut keyframe_writer = KeyframeWriter::create(&opts.memory, config)?;
+    let mut builder = MapBuilder::new(config);
+    builder.set_floor_alignment(map_from_world);
+    let (mut labels, mut filters) = (LabelCounts::default(), FilterTotals::default());
+    let mut keyframes = Vec::new();
+    let mut any_detections = false;
+    let mut last_stamp = 0;
+    let every = config.map.keyframe_every as usize;
+    let bar = progress_bar(color_count, "mapping", opts.quiet);
+    let mut sync = FrameSync::new(&reader, config)?;
+    let mut index = 0usize;
+    while let Some(frame) = times.time("read + sync", || sync.next()) {
+        let frame = frame?;
+        bar.inc(1);
+        let i = index;
+        index += 1;
+        if i % every != 0 {
+            continue;
+        }
+        last_stamp = frame.stamp_ns;
+        any_detections |= frame.detections.is_some();
+        let detections = times.time("perception", || {
+            perceive(&frame, &models, config, &mut labels, &mut filters)
+        })?;
+        let map_from_camera = map_from_world * frame.world_from_camera;
+        times.time("mapping", || {
+            builder.integrate(&KeyframeInput {
+                stamp_ns: frame.stamp_ns,
+                camera: &frame.camera,
+                map_from_camera,
+                rgb: &frame.rgb,
+                depth: &frame.depth_m,
+                detections: &detections,
+            })
+        })?;
+        times.time("write keyframes", || {
+            keyframe_writer.write(
+                frame.stamp_ns,
+                &frame.camera,
+                &map_from_camera,
+                &frame.rgb,
+                &frame.depth_m,
+            )
+        })?;
+        keyframes.push(KeyframeRecord {
+            index: i as u32,
+            stamp_ns: frame.stamp_ns,
+            map_from_camera,
+        });
+    }
+    bar.finish_and_clear();
+    let sync_stats = *sync.stats();
+    if keyframes.is_empty() {
+        return Err(ExecError::NothingToBuild {
+            bag: opts.bag.clone(),
+            reason: format!(
+                "no synchronised RGB-D frame with a pose (skipped: {})",
+                serde_json::to_string(&sync_stats.skipped).unwrap_or_default()
+            ),
+        });
+    }
+    if !any_detections {
+        return Err(ExecError::NothingToBuild {
+            bag: opts.bag.clone(),
+            reason: format!(
+                "no detections on {} + {} (the labels backend needs them)",
+                config.topics.detections, config.topics.detection_masks
+            ),
+        });
+    }
+    let (map, mapping) = times.time("finish map", || builder.finish())?;
+    let graph = times.time("scene graph", || {
+        let keys = map.sorted_keys();
+        SceneGraph::build(&map.graph_input(&keys), map.voxel_size, &config.scene_graph)
+    });
+    let summary = serde_json::json!({
+        "bag": opts.bag.display().to_string(),
+        "keyframes": keyframes.len(),
+        "sync": sync_stats,
+        "labels": labels,
+        "filters": filters,
+        "mapping": mapping,
+        "floor": floor,
+    })
+    .to_string();
+    let version = times.time("store", || -> Result<u32, ExecError> {
+        keyframe_writer.finish()?;
+        store.write_keyframes(&keyframes)?;
+        Ok(store.commit(
+            VersionKind::Build,
+            &map,
+            &graph,
+            &opts.bag.display().to_string(),
+            last_stamp,
+            &summary,
+        )?)
+    })?;
+    let json = SceneGraphJson::new(version, last_stamp, &map, &graph);
+    write_scene_graph(&opts.memory, &json)?;
+    let size = |p: PathBuf| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+    Ok(BuildReport {
+        bag: opts.bag.display().to_string(),
+        memory: opts.memory.display().to_string(),
+        version,
+        sync: sync_stats,
+        keyframes: keyframes.len(),
+        labels,
+        filters,
+        mapping,
+        floor,
+        objects: map.objects.len(),
+        voxels: map.voxel_count(),
+        edges: graph.edges.len(),
+        text_features: models.text.name().to_string(),
+        stage_seconds: times,
+        peak_memory_mb: peak_memory_bytes().map(|b| b as f64 / 1048576.0),
+        store_bytes: size(Store::file_in(&opts.memory)),
+        keyframes_bytes: size(opts.memory.join(super::keyframes::KEYFRAMES_FILE)),
+    })
+}
+
+/// Writes `scene_graph.json` atomically (temp file + rename), so readers never see half.
+pub fn write_scene_graph(dir: &Path, json: &SceneGraphJson) -> Result<(), ExecError> {
+    let path = dir.join(SCENE_GRAPH_FILE);
+    let tmp = dir.join(format!("{SCENE_GRAPH_FILE}.tmp"));
+    std::fs::write(&tmp, json.to_json_pretty())
+        .and_then(|_| std::fs::rename(&tmp, &path))
+        .map_err(|source| ExecError::Write { path, source })
+}

@@ -1,0 +1,294 @@
+//! The mapping pipeline of one keyframe after another (paper III-A, III-B): each detection's
+//! masked depth is back-projected, voxelised, denoised with DBSCAN and turned into a candidate
+//! object, which is associated with the map (Eq. 3-6) and fused (Eq. 7); merge and denoise
+//! passes run periodically and once at the end.
+
+use super::association::{KeyBox, associate};
+use super::map::{FilterCounts, ObjectMap};
+use super::object::{MapObject, Voxel, VoxelSet};
+use crate::config::Config;
+use crate::geometry::GeometryError;
+use crate::geometry::camera::Pinhole;
+use crate::geometry::cloud::PointCloud;
+use crate::geometry::dbscan::denoise;
+use crate::geometry::image::{DepthImage, RgbImage};
+use crate::geometry::math::{Iso3, Point3, Real};
+use crate::geometry::voxel::{voxel_downsample, voxel_key};
+use crate::perception::Detection;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// One keyframe ready for mapping: images, pose in the floor-aligned map, and detections that
+/// already passed the 2D filters and carry their features.
+#[derive(Clone, Copy, Debug)]
+pub struct KeyframeInput<'a> {
+    pub stamp_ns: u64,
+    pub camera: &'a Pinhole,
+    pub map_from_camera: Iso3,
+    pub rgb: &'a RgbImage,
+    pub depth: &'a DepthImage,
+    pub detections: &'a [Detection],
+}
+
+/// Why a detection did not become (part of) an object, counted over a build.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct DetectionCounts {
+    /// Detections turned into 3D candidates.
+    pub kept: usize,
+    /// Background classes (floor, wall...): used for floor alignment, never objects.
+    pub background: usize,
+    /// No mask pixel had valid depth in range.
+    pub no_depth: usize,
+    /// Fewer voxels than `association.min_voxels` after denoising.
+    pub too_few_voxels: usize,
+    /// Candidates fused into an existing object.
+    pub associated: usize,
+    /// Candidates that started a new object.
+    pub new_objects: usize,
+}
+
+/// Counters of a whole build or update integration.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct MappingStats {
+    pub keyframes: usize,
+    pub detections: DetectionCounts,
+    pub merges: usize,
+    pub denoised_voxels_removed: usize,
+    pub filtered: FilterCounts,
+    pub shared_voxels_resolved: usize,
+}
+
+/// Why mapping failed (input that violates the pipeline's contract, not bad frames).
+#[derive(Debug, thiserror::Error)]
+pub enum MappingError {
+    #[error("geometry: {0}")]
+    Geometry(#[from] GeometryError),
+}
+
+/// Incremental map builder: feed keyframes, then `finish`.
+pub struct MapBuilder<'c> {
+    config: &'c Config,
+    map: ObjectMap,
+    stats: MappingStats,
+    /// Minimum detections of objects kept at the end (3 for a scan, 2 after an update).
+    min_detections: u32,
+    /// Objects that existed before this builder started (an update): the end-of-build
+    /// filters spare them.
+    protected: std::collections::BTreeSet<u32>,
+}
+
+impl<'c> MapBuilder<'c> {
+    /// A builder starting from an empty map (a scan).
+    pub fn new(config: &'c Config) -> Self {
+        Self {
+            config,
+            map: ObjectMap::new(config.map.voxel_size_m),
+            stats: MappingStats::default(),
+            min_detections: config.association.min_detections,
+            protected: Default::default(),
+        }
+    }
+
+    /// A builder continuing an existing map (an update): new objects need
+    /// `update.min_detections`, and existing objects are never filtered away here.
+    pub fn resume(config: &'c Config, map: ObjectMap) -> Self {
+        let protected = map.objects.keys().copied().collect();
+        Self {
+            config,
+            map,
+            stats: MappingStats::default(),
+            min_detections: config.update.min_detections,
+            protected,
+        }
+    }
+
+    /// Records the floor alignment that was applied to the poses given to `integrate`.
+    pub fn set_floor_alignment(&mut self, map_from_input: Iso3) {
+        self.map.floor_alignment = map_from_input;
+    }
+
+    /// The map so far.
+    pub fn map(&self) -> &ObjectMap {
+        &self.map
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> &MappingStats {
+        &self.stats
+    }
+
+    /// Integrates one keyframe.
+    pub fn integrate(&mut self, frame: &KeyframeInput<'_>) -> Result<(), MappingError> {
+        let mut candidates = Vec::new();
+        for det in frame.detections {
+            if self
+                .config
+                .map
+                .background_classes
+                .iter()
+                .any(|c| c == &det.class_name)
+            {
+                self.stats.detections.background += 1;
+                continue;
+            }
+            match candidate_object(det, frame, self.config)? {
+                Candidate::Object(o) => {
+                    self.stats.detections.kept += 1;
+                    candidates.push(o);
+                }
+                Candidate::NoDepth => self.stats.detections.no_depth += 1,
+                Candidate::TooFewVoxels => self.stats.detections.too_few_voxels += 1,
+            }
+        }
+        let boxes: Vec<Option<KeyBox>> = candidates.iter().map(|c| c.key_bounds()).collect();
+        let object_boxes = self.map.boxes();
+        let matches = associate(
+            &candidates,
+            &boxes,
+            &self.map.objects,
+            &object_boxes,
+            self.map.voxel_size,
+            &self.config.association,
+        );
+        for (cand, m) in candidates.into_iter().zip(matches) {
+            match m.and_then(|(id, _)| self.map.objects.get_mut(&id)) {
+                Some(obj) => {
+                    obj.fuse(&cand);
+                    self.stats.detections.associated += 1;
+                }
+                None => {
+                    self.map.insert_new(cand);
+                    self.stats.detections.new_objects += 1;
+                }
+            }
+        }
+        self.stats.keyframes += 1;
+        let k = self.stats.keyframes as u32;
+        if k.is_multiple_of(self.config.association.denoise_every_keyframes) {
+            self.denoise_objects()?;
+        }
+        if k.is_multiple_of(self.config.association.merge_every_keyframes) {
+            self.stats.merges += self.map.merge_pass(&self.config.association);
+        }
+        Ok(())
+    }
+
+    /// Re-runs DBSCAN on every object's voxel centres and keeps the largest cluster, removing
+    /// fragments that joined by mistake.
+    fn denoise_objects(&mut self) -> Result<(), MappingError> {
+        let s = self.map.voxel_size;
+        for obj in self.map.objects.values_mut() {
+            let keys: Vec<_> = obj.voxels.keys().copied().collect();
+            let centres: Vec<Point3> = obj.centres(s).collect();
+            let kept = denoise(&centres, &self.config.dbscan)?;
+            if kept.kept.len() < keys.len() {
+                self.stats.denoised_voxels_removed += keys.len() - kept.kept.len();
+                let keep: std::collections::BTreeSet<usize> = kept.kept.into_iter().collect();
+                for (i, k) in keys.iter().enumerate() {
+                    if !keep.contains(&i) {
+                        obj.voxels.remove(k);
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// End of the scan (or of an update's frames): a denoise and merge pass, the filters, and
+    /// one owner per voxel. Objects the builder resumed with are never filtered out here.
+    pub fn finish(mut self) -> Result<(ObjectMap, MappingStats), MappingError> {
+        self.denoise_objects()?;
+        self.stats.merges += self.map.merge_pass(&self.config.association);
+        let assoc = &self.config.association;
+        let protected = std::mem::take(&mut self.protected);
+        let mut kept_old: BTreeMap<u32, MapObject> = BTreeMap::new();
+        for id in &protected {
+            if let Some(o) = self.map.objects.remove(id) {
+                kept_old.insert(*id, o);
+            }
+        }
+        let counts = self.map.filter(assoc.min_voxels, self.min_detections);
+        self.map.objects.extend(kept_old);
+        self.stats.shared_voxels_resolved = self
+            .map
+            .resolve_shared_voxels(&self.config.scene_graph.part_classes);
+        let after = self.map.filter(assoc.min_voxels, 0);
+        self.stats.filtered = FilterCounts {
+            too_few_voxels: counts.too_few_voxels + after.too_few_voxels,
+            too_few_detections: counts.too_few_detections,
+        };
+        Ok((self.map, self.stats))
+    }
+}
+
+enum Candidate {
+    Object(MapObject),
+    NoDepth,
+    TooFewVoxels,
+}
+
+/// One detection to a candidate object: masked depth -> points in the map -> 1 cm voxels ->
+/// DBSCAN denoising (adaptive eps) -> voxel set with colours, plus the features.
+fn candidate_object(
+    det: &Detection,
+    frame: &KeyframeInput<'_>,
+    config: &Config,
+) -> Result<Candidate, MappingError> {
+    let (min_d, max_d) = (config.camera.depth_min_m, config.camera.depth_max_m);
+    let mut cloud = PointCloud::with_capacity(det.mask.area() as usize);
+    for (u, v) in det.mask.pixels() {
+        let Some(z) = frame.depth.get(u, v) else {
+            continue;
+        };
+        if z < min_d || z > max_d {
+            continue;
+        }
+        let Some(rgb) = frame.rgb.get(u, v) else {
+            continue;
+        };
+        let p_cam = frame.camera.back_project(u as Real, v as Real, z);
+        cloud
+            .positions
+            .push(frame.map_from_camera.transform_point(&p_cam));
+        cloud.colors.push([
+            rgb[0] as Real / 255.0,
+            rgb[1] as Real / 255.0,
+            rgb[2] as Real / 255.0,
+        ]);
+    }
+    if cloud.is_empty() {
+        return Ok(Candidate::NoDepth);
+    }
+    let s = config.map.voxel_size_m;
+    let down = voxel_downsample(&cloud, s as f64)?;
+    let kept = denoise(&down.positions, &config.dbscan)?;
+    if (kept.kept.len() as u32) < config.association.min_voxels {
+        return Ok(Candidate::TooFewVoxels);
+    }
+    let mut voxels = VoxelSet::new();
+    for i in kept.kept {
+        let Some(key) = voxel_key(&down.positions[i], s as f64)? else {
+            continue;
+        };
+        let c = down.colors[i];
+        let rgb = [
+            (c[0].clamp(0.0, 1.0) * 255.0).round() as u8,
+            (c[1].clamp(0.0, 1.0) * 255.0).round() as u8,
+            (c[2].clamp(0.0, 1.0) * 255.0).round() as u8,
+        ];
+        voxels
+            .entry(key)
+            .and_modify(|v: &mut Voxel| v.absorb(&Voxel { rgb, count: 1 }))
+            .or_insert(Voxel { rgb, count: 1 });
+    }
+    Ok(Candidate::Object(MapObject {
+        id: 0,
+        class: det.class_name.clone(),
+        class_votes: BTreeMap::from([(det.class_name.clone(), 1)]),
+        voxels,
+        image_feature: det.image_feature.clone().unwrap_or_default(),
+        text_feature: det.text_feature.clone().unwrap_or_default(),
+        n_detections: 1,
+        score_sum: det.score,
+    }))
+}
