@@ -120,7 +120,7 @@ impl Mask {
             v_lo as u32,
             (u_hi - u_lo + 1) as u32,
             (v_hi - v_lo + 1) as u32,
-            |u, v| image.get(u, v) == id,
+            |u, v| image.data.get(v as usize * w + u as usize) == Some(&id),
         );
         Some(mask)
     }
@@ -392,6 +392,13 @@ mod tests {
         assert!(Mask::from_id_image(&img, 9).is_none());
         assert!(Mask::from_id_image(&img, 0).is_none());
         assert!(Mask::from_pixels(&[]).is_empty());
+        // A buffer shorter than its size (public fields) reads only what is there.
+        let short = MaskImage {
+            width: 4,
+            height: 4,
+            data: vec![5; 6],
+        };
+        assert_eq!(Mask::from_id_image(&short, 5).map(|m| m.area()), Some(6));
     }
 
     #[test]

@@ -71,6 +71,21 @@ pub fn crop_box(
     (x0 < x1 && y0 < y1).then_some((x0 as u32, y0 as u32, x1 as u32, y1 as u32))
 }
 
+/// An image whose buffer disagrees with its size (the fields are public) is an error, not an
+/// out-of-bounds panic.
+pub(crate) fn check_pixels(image: &RgbImage, what: &str) -> Result<(), PerceptionError> {
+    let expected = image.width as usize * image.height as usize * 3;
+    if image.data.len() == expected {
+        Ok(())
+    } else {
+        Err(PerceptionError::Dimension {
+            what: format!("{what} pixel buffer of {}x{}", image.width, image.height),
+            expected,
+            found: image.data.len(),
+        })
+    }
+}
+
 fn cut(image: &RgbImage, (x0, y0, x1, y1): (u32, u32, u32, u32)) -> RgbImage {
     let (w, h) = (x1 - x0, y1 - y0);
     let mut data = Vec::with_capacity(w as usize * h as usize * 3);
@@ -134,6 +149,7 @@ pub fn embed_detections(
     text_embedder: &dyn TextEmbedder,
     config: &EmbeddingConfig,
 ) -> Result<EmbedReport, PerceptionError> {
+    check_pixels(image, "frame")?;
     let mut report = EmbedReport::default();
     let mut crops = Vec::new();
     let mut owners = Vec::new();

@@ -2,7 +2,7 @@
 //! gradient histograms over a crop's selected pixels. It is NOT CLIP and knows nothing of
 //! object categories; it only says whether two crops look alike in colour and texture.
 
-use super::embed::ImageCrop;
+use super::embed::{ImageCrop, check_pixels};
 use super::{ImageEmbedder, PerceptionError};
 
 const HUE_BINS: usize = 12;
@@ -43,7 +43,7 @@ impl HistogramEmbedder {
     /// The descriptor of one crop; `None` when it selects no pixel.
     pub fn describe(crop: &ImageCrop) -> Option<Vec<f32>> {
         let (w, h) = (crop.image.width as usize, crop.image.height as usize);
-        if w == 0 || h == 0 {
+        if w == 0 || h == 0 || crop.image.data.len() != w * h * 3 {
             return None;
         }
         let px = &crop.image.data;
@@ -164,7 +164,10 @@ impl ImageEmbedder for HistogramEmbedder {
         crops
             .iter()
             .enumerate()
-            .map(|(index, c)| Self::describe(c).ok_or(PerceptionError::EmptyCrop { index }))
+            .map(|(index, c)| {
+                check_pixels(&c.image, &format!("crop #{index}"))?;
+                Self::describe(c).ok_or(PerceptionError::EmptyCrop { index })
+            })
             .collect()
     }
 }
@@ -249,5 +252,18 @@ mod tests {
             Err(PerceptionError::EmptyCrop { index: 1 })
         ));
         assert!(HistogramEmbedder::describe(&ImageCrop::new(RgbImage::new(0, 0), None)).is_none());
+        let broken = RgbImage {
+            width: 4,
+            height: 4,
+            data: vec![0; 5],
+        };
+        assert!(matches!(
+            HistogramEmbedder.embed_crops(&[ImageCrop::new(broken, None)]),
+            Err(PerceptionError::Dimension {
+                expected: 48,
+                found: 5,
+                ..
+            })
+        ));
     }
 }
