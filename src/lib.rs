@@ -6,3 +6,4 @@
 
 pub mod config;
 pub mod geometry;
+pub mod sim;

@@ -1,0 +1,315 @@
+//! Ray-cast renderer of synthetic homes: one parry3d BVH over every primitive, one ray per
+//! pixel (`cast_ray_and_get_normal`), giving textured and simply shaded RGB, depth along the
+//! optical axis and the id of the object each pixel sees. Buffers are reused across frames.
+
+use super::SimError;
+use super::scene::Scene;
+use super::shape::{Material, ParryShape};
+use crate::geometry::camera::Pinhole;
+use crate::geometry::image::{DepthImage, RgbImage};
+use crate::geometry::math::{Iso3, Point3, Real, Vec3};
+use parry3d::bounding_volume::Aabb;
+use parry3d::partitioning::{Bvh, BvhBuildStrategy, BvhNode};
+use parry3d::query::{Ray, RayCast, RayIntersection};
+
+/// Farthest distance a ray travels, metres (beyond any room).
+pub const MAX_RANGE_M: Real = 30.0;
+
+#[derive(Clone, Copy, Debug)]
+struct Prim {
+    object_id: u32,
+    /// `map_from_shape` (parry3d's frame of the shape).
+    iso: Iso3,
+    shape: ParryShape,
+    material: Material,
+}
+
+impl Prim {
+    fn cast(&self, ray: &Ray, max_toi: Real) -> Option<RayIntersection> {
+        match &self.shape {
+            ParryShape::Cuboid(s) => s.cast_ray_and_get_normal(&self.iso, ray, max_toi, true),
+            ParryShape::Cylinder(s) => s.cast_ray_and_get_normal(&self.iso, ray, max_toi, true),
+            ParryShape::Ball(s) => s.cast_ray_and_get_normal(&self.iso, ray, max_toi, true),
+            ParryShape::Capsule(s) => s.cast_ray_and_get_normal(&self.iso, ray, max_toi, true),
+            ParryShape::Cone(s) => s.cast_ray_and_get_normal(&self.iso, ray, max_toi, true),
+        }
+    }
+}
+
+/// The first surface a ray meets.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    pub object_id: u32,
+    /// Distance along the (unit) ray, metres.
+    pub toi: Real,
+    /// Unit surface normal in the map frame, facing the ray.
+    pub normal: Vec3,
+}
+
+/// What a render computes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RenderMode {
+    /// Colour, depth and ids.
+    Full,
+    /// Depth and ids only (visibility checks).
+    IdsOnly,
+}
+
+/// The images of one render, reused across frames (no allocation per pixel or per frame once
+/// the size is set). `ids` holds the object id per pixel, 0 where the ray escapes.
+#[derive(Clone, Debug, Default)]
+pub struct RenderBuffers {
+    pub rgb: RgbImage,
+    pub depth: DepthImage,
+    pub ids: Vec<u32>,
+    rays_cam: Vec<Vec3>,
+    rays_for: Option<Pinhole>,
+}
+
+impl RenderBuffers {
+    /// Empty buffers; sized by the first render.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn prepare(&mut self, cam: &Pinhole) {
+        if self.rays_for.as_ref() != Some(cam) {
+            self.rays_cam = (0..cam.height)
+                .flat_map(|v| (0..cam.width).map(move |u| (u, v)))
+                .map(|(u, v)| cam.ray(u as Real, v as Real))
+                .collect();
+            self.rays_for = Some(*cam);
+        }
+        let n = cam.width as usize * cam.height as usize;
+        if self.ids.len() != n || self.rgb.width != cam.width || self.rgb.height != cam.height {
+            self.rgb = RgbImage::new(cam.width, cam.height);
+            self.depth = DepthImage::new(cam.width, cam.height);
+            self.ids = vec![0; n];
+        }
+    }
+}
+
+/// A scene ready for ray casting.
+#[derive(Clone, Debug)]
+pub struct Renderer {
+    prims: Vec<Prim>,
+    bvh: Bvh,
+    light: Vec3,
+}
+
+impl Renderer {
+    /// Builds the BVH over every part of every object.
+    pub fn new(scene: &Scene) -> Result<Self, SimError> {
+        let mut prims = Vec::new();
+        for o in &scene.objects {
+            for (map_from_part, part) in o.part_poses() {
+                if !part.shape.is_valid() {
+                    return Err(SimError::InvalidScene {
+                        id: o.id,
+                        reason: "shape with a non-positive or non-finite size".to_string(),
+                    });
+                }
+                prims.push(Prim {
+                    object_id: o.id,
+                    iso: map_from_part * part.shape.parry_from_part(),
+                    shape: part.shape.to_parry(),
+                    material: part.material,
+                });
+            }
+        }
+        if prims.is_empty() {
+            return Err(SimError::EmptyScene);
+        }
+        let leaves: Vec<Aabb> = prims
+            .iter()
+            .map(|p| p.shape.as_dyn().compute_aabb(&p.iso))
+            .collect();
+        let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
+        Ok(Self {
+            prims,
+            bvh,
+            light: Vec3::new(0.35, 0.25, 0.9).normalize(),
+        })
+    }
+
+    /// Number of primitives in the BVH.
+    pub fn primitive_count(&self) -> usize {
+        self.prims.len()
+    }
+
+    /// The nearest hit of a ray with a unit direction, within `max_toi` metres.
+    pub fn cast(&self, origin: &Point3, dir: &Vec3, max_toi: Real) -> Option<Hit> {
+        self.cast_prim(&Ray::new(*origin, *dir), max_toi)
+            .map(|(i, hit)| self.hit_of(i, &hit, dir))
+    }
+
+    fn cast_prim(&self, ray: &Ray, max_toi: Real) -> Option<(usize, RayIntersection)> {
+        self.bvh
+            .find_best(
+                max_toi,
+                |node: &BvhNode, best| node.cast_ray(ray, best),
+                |leaf, best| self.prims[leaf as usize].cast(ray, best),
+            )
+            .map(|(leaf, hit)| (leaf as usize, hit))
+    }
+
+    fn hit_of(&self, prim: usize, hit: &RayIntersection, dir: &Vec3) -> Hit {
+        let n = hit.normal;
+        let n = if n.dot(dir) > 0.0 { -n } else { n };
+        let norm = n.norm();
+        Hit {
+            object_id: self.prims[prim].object_id,
+            toi: hit.time_of_impact,
+            normal: if norm > 1e-9 { n / norm } else { -dir },
+        }
+    }
+
+    /// Colour of a hit: the part's texture at the hit point (coordinates on the face the normal
+    /// points out of), lit by a fixed sky light so a surface looks the same from every view.
+    fn shade(&self, prim: &Prim, p_map: &Point3, n_map: &Vec3) -> [u8; 3] {
+        let p = prim.iso.inverse_transform_point(p_map);
+        let n = prim.iso.inverse_transform_vector(n_map);
+        let (ax, ay, az) = (n.x.abs(), n.y.abs(), n.z.abs());
+        let (s, t) = if ax >= ay && ax >= az {
+            (p.y, p.z)
+        } else if ay >= az {
+            (p.x, p.z)
+        } else {
+            (p.x, p.y)
+        };
+        let c = prim.material.color_at(s, t);
+        let light = 0.5 + 0.5 * n_map.dot(&self.light).max(0.0);
+        [
+            (c[0] * light).clamp(0.0, 255.0) as u8,
+            (c[1] * light).clamp(0.0, 255.0) as u8,
+            (c[2] * light).clamp(0.0, 255.0) as u8,
+        ]
+    }
+
+    /// Renders one view from `map_from_camera` (optical frame: x right, y down, z forward).
+    /// Depth is along the optical axis in metres (0 where the ray escapes).
+    pub fn render(
+        &self,
+        cam: &Pinhole,
+        map_from_camera: &Iso3,
+        mode: RenderMode,
+        out: &mut RenderBuffers,
+    ) {
+        out.prepare(cam);
+        let origin = Point3::from(map_from_camera.translation.vector);
+        let rot = map_from_camera.rotation.to_rotation_matrix();
+        for (i, ray_cam) in out.rays_cam.iter().enumerate() {
+            let dir = rot * ray_cam;
+            let ray = Ray::new(origin, dir);
+            match self.cast_prim(&ray, MAX_RANGE_M) {
+                Some((pi, hit)) => {
+                    let prim = &self.prims[pi];
+                    out.ids[i] = prim.object_id;
+                    out.depth.data[i] = hit.time_of_impact * ray_cam.z;
+                    if mode == RenderMode::Full {
+                        let h = self.hit_of(pi, &hit, &dir);
+                        let p = origin + dir * hit.time_of_impact;
+                        let rgb = self.shade(prim, &p, &h.normal);
+                        out.rgb.data[3 * i..3 * i + 3].copy_from_slice(&rgb);
+                    }
+                }
+                None => {
+                    out.ids[i] = 0;
+                    out.depth.data[i] = 0.0;
+                    if mode == RenderMode::Full {
+                        out.rgb.data[3 * i..3 * i + 3].copy_from_slice(&[0, 0, 0]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::scene::{Object, ObjectKind, Part, Relation, Room, SCENE_VERSION};
+    use crate::sim::shape::{Pattern, Shape};
+    use approx::assert_relative_eq;
+
+    fn one_box_scene() -> Scene {
+        let m = Material {
+            base: [200, 0, 0],
+            accent: [0, 0, 200],
+            pattern: Pattern::Checker,
+            scale_m: 0.1,
+            salt: 1,
+        };
+        Scene {
+            version: SCENE_VERSION,
+            seed: 0,
+            room: Room {
+                size_x: 4.0,
+                size_y: 4.0,
+                height: 2.5,
+            },
+            objects: vec![Object {
+                id: 7,
+                class: "box".into(),
+                kind: ObjectKind::Small,
+                pose: Iso3::translation(0.0, 0.0, 2.0),
+                parts: vec![Part {
+                    shape: Shape::Box {
+                        half_extents: [0.5, 0.5, 0.5],
+                    },
+                    pose: Iso3::identity(),
+                    material: m,
+                    front: false,
+                }],
+                parent: None,
+                relation: Some(Relation::On),
+                hidden: false,
+                visible: true,
+                front: None,
+                surfaces: vec![],
+            }],
+        }
+    }
+
+    #[test]
+    fn box_in_front_gives_exact_depth_and_ids() -> Result<(), SimError> {
+        let r = Renderer::new(&one_box_scene())?;
+        assert_eq!(r.primitive_count(), 1);
+        let cam = Pinhole {
+            fx: 100.0,
+            fy: 100.0,
+            cx: 31.5,
+            cy: 23.5,
+            width: 64,
+            height: 48,
+        };
+        let mut buf = RenderBuffers::new();
+        r.render(&cam, &Iso3::identity(), RenderMode::Full, &mut buf);
+        // The box face at z = 1.5 spans +-0.5 m, i.e. +-33 px around the centre: all pixels
+        // hit it at depth exactly 1.5 m (depth is along the axis, not along the ray).
+        assert!(buf.ids.iter().all(|&id| id == 7));
+        for d in &buf.depth.data {
+            assert_relative_eq!(*d, 1.5, epsilon = 1e-5);
+        }
+        // Checker texture: both colours appear.
+        let reds = buf.rgb.data.chunks(3).filter(|c| c[0] > c[2]).count();
+        assert!(reds > 100 && reds < 64 * 48 - 100, "{reds}");
+        // Looking away: nothing.
+        let away = Iso3::rotation(Vec3::y() * std::f32::consts::PI);
+        r.render(&cam, &away, RenderMode::IdsOnly, &mut buf);
+        assert!(buf.ids.iter().all(|&id| id == 0));
+        assert!(buf.depth.data.iter().all(|&d| d == 0.0));
+        let hit = r
+            .cast(&Point3::new(0.0, 0.0, 0.0), &Vec3::z(), 10.0)
+            .expect("hit");
+        assert_relative_eq!(hit.normal, -Vec3::z(), epsilon = 1e-6);
+        Ok(())
+    }
+
+    #[test]
+    fn empty_scene_is_an_error() {
+        let mut s = one_box_scene();
+        s.objects.clear();
+        assert!(matches!(Renderer::new(&s), Err(SimError::EmptyScene)));
+    }
+}
