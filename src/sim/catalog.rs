@@ -50,13 +50,16 @@ const PALETTE: [[u8; 3]; 14] = [
     [180, 30, 110],
 ];
 
+/// Two different palette colours.
+pub fn palette_pair(rng: &mut ChaCha8Rng) -> ([u8; 3], [u8; 3]) {
+    let i = rng.random_range(0..PALETTE.len());
+    let j = (i + rng.random_range(1..PALETTE.len())) % PALETTE.len();
+    (PALETTE[i], PALETTE[j])
+}
+
 /// A random small-object material: two palette colours and a busy pattern.
 pub fn random_material(rng: &mut ChaCha8Rng) -> Material {
-    let base = PALETTE[rng.random_range(0..PALETTE.len())];
-    let mut accent = PALETTE[rng.random_range(0..PALETTE.len())];
-    if accent == base {
-        accent = [base[0] / 3, base[1] / 3, base[2] / 3];
-    }
+    let (base, accent) = palette_pair(rng);
     let pattern = match rng.random_range(0..5) {
         0 => Pattern::Checker,
         1 => Pattern::Stripes,

@@ -398,9 +398,10 @@ pub fn wall(length: Real, height: Real, rng: &mut ChaCha8Rng, m: Material) -> Ve
         let slot = length / n as Real;
         let x = -length / 2.0 + slot * (k as Real + 0.5) + rng.random_range(-0.2..0.2) * slot;
         let z = rng.random_range(1.5..1.9);
+        let (base, accent) = super::catalog::palette_pair(rng);
         let poster = Material {
-            base: super::catalog::random_material(rng).base,
-            accent: super::catalog::random_material(rng).base,
+            base,
+            accent,
             pattern: if rng.random_bool(0.5) {
                 Pattern::Noise
             } else {
@@ -423,7 +424,7 @@ pub fn wall_material(rng: &mut ChaCha8Rng) -> Material {
     ];
     Material {
         base,
-        accent: darker(base, 0.85),
+        accent: darker(base, 0.9),
         pattern: Pattern::Noise,
         scale_m: 0.15,
         salt: rng.random(),

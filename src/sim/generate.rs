@@ -178,7 +178,7 @@ fn place_furniture(
     rng: &mut ChaCha8Rng,
 ) -> Vec<Keepout> {
     let perimeter = 2.0 * (room.size_x + room.size_y);
-    let total = ((perimeter / 2.8).round() as usize).clamp(4, 10);
+    let total = ((perimeter / 2.2).round() as usize).clamp(4, 12);
     let mut kinds = vec![Kind::Table, Kind::DoorCabinet, Kind::Shelf, Kind::DrawerCabinet];
     while kinds.len() < total {
         kinds.push(match rng.random_range(0..10) {
@@ -221,7 +221,8 @@ fn place_furniture(
             let chair = (kind == Kind::Table && rng.random_bool(0.7)).then(|| {
                 let c = furniture::chair(rng);
                 let depth = built.y_front - built.y_back;
-                let along = rng.random_range(-1.0..=1.0) * (built.half_w - 0.25).max(0.0);
+                // The seat passes between the table's front legs (inner edges at half_w - 0.09).
+                let along = rng.random_range(-1.0..=1.0) * (built.half_w - 0.09 - c.half_w - 0.02).max(0.0);
                 let cpos = w.origin + w.tangent * (s + along) + w.normal * (WALL_GAP_M + depth + 0.05);
                 let cpose = Iso3::new(cpos, Vec3::z() * (w.yaw + PI));
                 let cfp = footprint(&cpose, -c.half_w, c.half_w, c.y_back, c.y_front);
@@ -327,7 +328,11 @@ fn remove_inconsistent(scene: &mut Scene, seed: u64) -> Result<(), SimError> {
                 } else {
                     return Err(SimError::Generation {
                         seed,
-                        reason: format!("objects {a} and {b} overlap by {depth_m:.4} m"),
+                        reason: format!(
+                            "objects {a} ({}) and {b} ({}) overlap by {depth_m:.4} m",
+                            scene.object(a).map_or("?", |o| o.class.as_str()),
+                            scene.object(b).map_or("?", |o| o.class.as_str())
+                        ),
                     });
                 }
             }

@@ -111,7 +111,7 @@ pub fn save_mask_color(path: &Path, mask: &MaskImage) -> Result<(), SimError> {
     write_png(path, mask.width, mask.height, png::ColorType::Rgb, png::BitDepth::Eight, &data)
 }
 
-/// Saves `<stem>_rgb.png`, `<stem>_depth.png` (false colour, 0-6 m), `<stem>_depth_mm.png`
+/// Saves `<stem>_rgb.png`, `<stem>_depth.png` (false colour, 0-5 m), `<stem>_depth_mm.png`
 /// (16-bit) and `<stem>_mask.png` of a frame into `dir`; returns the paths.
 pub fn save_frame(dir: &Path, stem: &str, frame: &Frame) -> Result<Vec<PathBuf>, SimError> {
     std::fs::create_dir_all(dir).map_err(|source| SimError::Io {
@@ -121,7 +121,7 @@ pub fn save_frame(dir: &Path, stem: &str, frame: &Frame) -> Result<Vec<PathBuf>,
     let p = |suffix: &str| dir.join(format!("{stem}_{suffix}.png"));
     let paths = vec![p("rgb"), p("depth"), p("depth_mm"), p("mask")];
     save_rgb(&paths[0], &frame.rgb)?;
-    save_depth_color(&paths[1], &frame.depth, 6.0)?;
+    save_depth_color(&paths[1], &frame.depth, 5.0)?;
     save_depth_mm(&paths[2], &frame.depth)?;
     save_mask_color(&paths[3], &frame.mask)?;
     Ok(paths)

@@ -1,6 +1,10 @@
 //! Ray-cast renderer of synthetic homes: one parry3d BVH over every primitive, one ray per
 //! pixel (`cast_ray_and_get_normal`), giving textured and simply shaded RGB, depth along the
 //! optical axis and the id of the object each pixel sees. Buffers are reused across frames.
+//!
+//! Primary rays are coherent, so the BVH is walked once per 8x8 tile (against the tile's
+//! frustum) rather than once per pixel; each pixel then tests the tile's few primitives in
+//! order of distance and stops at the first box farther than its nearest hit.
 
 use super::SimError;
 use super::scene::Scene;
@@ -36,6 +40,49 @@ impl Prim {
     }
 }
 
+/// A ray with its inverse direction, for the slab test of BVH nodes (parry3d's generic
+/// `Aabb::cast_local_ray` took 70 % of the render time; this test is a few multiplies).
+struct SlabRay {
+    origin: [Real; 3],
+    inv_dir: [Real; 3],
+}
+
+impl SlabRay {
+    fn new(ray: &Ray) -> Self {
+        Self {
+            origin: [ray.origin.x, ray.origin.y, ray.origin.z],
+            inv_dir: [1.0 / ray.dir.x, 1.0 / ray.dir.y, 1.0 / ray.dir.z],
+        }
+    }
+
+    /// Distance at which the ray enters the node's box, `Real::MAX` if it misses it within
+    /// `best`. Axis-parallel rays give infinities or NaN per axis, which `min`/`max` skip.
+    #[inline]
+    fn entry(&self, node: &BvhNode, best: Real) -> Real {
+        self.entry_box(&node.mins(), &node.maxs(), best)
+    }
+
+    #[inline]
+    fn entry_aabb(&self, aabb: &Aabb, best: Real) -> Real {
+        self.entry_box(&aabb.mins, &aabb.maxs, best)
+    }
+
+    #[inline]
+    fn entry_box(&self, lo: &Point3, hi: &Point3, best: Real) -> Real {
+        if lo.x > hi.x {
+            return Real::MAX;
+        }
+        let (mut t0, mut t1) = (0.0 as Real, best);
+        for k in 0..3 {
+            let a = (lo[k] - self.origin[k]) * self.inv_dir[k];
+            let b = (hi[k] - self.origin[k]) * self.inv_dir[k];
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+        }
+        if t0 <= t1 { t0 } else { Real::MAX }
+    }
+}
+
 /// The first surface a ray meets.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hit {
@@ -64,7 +111,15 @@ pub struct RenderBuffers {
     pub ids: Vec<u32>,
     rays_cam: Vec<Vec3>,
     rays_for: Option<Pinhole>,
+    /// Per tile, (lower bound of the distance to the box, primitive), sorted.
+    tile_items: Vec<(Real, u32)>,
+    tile_offsets: Vec<usize>,
 }
+
+/// Tile edge of the per-tile culling, pixels.
+const TILE: u32 = 8;
+/// Boxes one ray may enter before it falls back to a plain BVH query.
+const MAX_ENTERED: usize = 48;
 
 impl RenderBuffers {
     /// Empty buffers; sized by the first render.
@@ -93,6 +148,7 @@ impl RenderBuffers {
 #[derive(Clone, Debug)]
 pub struct Renderer {
     prims: Vec<Prim>,
+    aabbs: Vec<Aabb>,
     bvh: Bvh,
     light: Vec3,
 }
@@ -127,6 +183,7 @@ impl Renderer {
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
         Ok(Self {
             prims,
+            aabbs: leaves,
             bvh,
             light: Vec3::new(0.35, 0.25, 0.9).normalize(),
         })
@@ -144,10 +201,11 @@ impl Renderer {
     }
 
     fn cast_prim(&self, ray: &Ray, max_toi: Real) -> Option<(usize, RayIntersection)> {
+        let slab = SlabRay::new(ray);
         self.bvh
             .find_best(
                 max_toi,
-                |node: &BvhNode, best| node.cast_ray(ray, best),
+                |node: &BvhNode, best| slab.entry(node, best),
                 |leaf, best| self.prims[leaf as usize].cast(ray, best),
             )
             .map(|(leaf, hit)| (leaf as usize, hit))
@@ -178,12 +236,62 @@ impl Renderer {
             (p.x, p.y)
         };
         let c = prim.material.color_at(s, t);
-        let light = 0.5 + 0.5 * n_map.dot(&self.light).max(0.0);
+        let light = 0.62 + 0.38 * n_map.dot(&self.light).max(0.0);
         [
             (c[0] * light).clamp(0.0, 255.0) as u8,
             (c[1] * light).clamp(0.0, 255.0) as u8,
             (c[2] * light).clamp(0.0, 255.0) as u8,
         ]
+    }
+
+    /// Fills `out.tile_items` / `out.tile_offsets` with the primitives whose boxes meet each
+    /// tile's frustum (a BVH walk per tile), nearest first.
+    fn bin_tiles(&self, cam: &Pinhole, map_from_camera: &Iso3, out: &mut RenderBuffers) {
+        let origin = Point3::from(map_from_camera.translation.vector);
+        let rot = map_from_camera.rotation;
+        let (tiles_x, tiles_y) = (cam.width.div_ceil(TILE), cam.height.div_ceil(TILE));
+        out.tile_items.clear();
+        out.tile_offsets.clear();
+        out.tile_offsets.push(0);
+        let forward = rot * Vec3::z();
+        for ty in 0..tiles_y {
+            for tx in 0..tiles_x {
+                // Pixel edges of the tile, as slopes x/z and y/z in the optical frame.
+                let u0 = (tx * TILE) as Real - 0.5;
+                let u1 = ((tx * TILE + TILE).min(cam.width)) as Real - 0.5;
+                let v0 = (ty * TILE) as Real - 0.5;
+                let v1 = ((ty * TILE + TILE).min(cam.height)) as Real - 0.5;
+                let (a0, a1) = ((u0 - cam.cx) / cam.fx, (u1 - cam.cx) / cam.fx);
+                let (b0, b1) = ((v0 - cam.cy) / cam.fy, (v1 - cam.cy) / cam.fy);
+                // Inward normals of the four side planes and the image plane (through the
+                // camera centre): a point p is inside when n . (p - origin) >= 0 for all.
+                let planes = [
+                    rot * Vec3::new(1.0, 0.0, -a0),
+                    rot * Vec3::new(-1.0, 0.0, a1),
+                    rot * Vec3::new(0.0, 1.0, -b0),
+                    rot * Vec3::new(0.0, -1.0, b1),
+                    forward,
+                ];
+                let start = out.tile_items.len();
+                let outside = |lo: &Point3, hi: &Point3| {
+                    planes.iter().any(|n| {
+                        let pv = Vec3::new(
+                            if n.x > 0.0 { hi.x } else { lo.x },
+                            if n.y > 0.0 { hi.y } else { lo.y },
+                            if n.z > 0.0 { hi.z } else { lo.z },
+                        );
+                        n.dot(&(pv - origin.coords)) < 0.0
+                    })
+                };
+                for leaf in self.bvh.leaves(|node| node.mins().x <= node.maxs().x && !outside(&node.mins(), &node.maxs())) {
+                    let a = &self.aabbs[leaf as usize];
+                    let nearest = origin.coords.sup(&a.mins.coords).inf(&a.maxs.coords);
+                    out.tile_items.push(((nearest - origin.coords).norm(), leaf));
+                }
+                out.tile_items[start..].sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+                out.tile_offsets.push(out.tile_items.len());
+            }
+        }
     }
 
     /// Renders one view from `map_from_camera` (optical frame: x right, y down, z forward).
@@ -196,12 +304,58 @@ impl Renderer {
         out: &mut RenderBuffers,
     ) {
         out.prepare(cam);
+        self.bin_tiles(cam, map_from_camera, out);
         let origin = Point3::from(map_from_camera.translation.vector);
         let rot = map_from_camera.rotation.to_rotation_matrix();
+        let tiles_x = cam.width.div_ceil(TILE) as usize;
+        let w = cam.width as usize;
         for (i, ray_cam) in out.rays_cam.iter().enumerate() {
+            let (u, v) = (i % w, i / w);
+            let tile = (v / TILE as usize) * tiles_x + u / TILE as usize;
+            let items = &out.tile_items[out.tile_offsets[tile]..out.tile_offsets[tile + 1]];
             let dir = rot * ray_cam;
             let ray = Ray::new(origin, dir);
-            match self.cast_prim(&ray, MAX_RANGE_M) {
+            let slab = SlabRay::new(&ray);
+            // The tile's boxes this ray enters, nearest entry first; cast until the next box
+            // starts beyond the nearest hit (usually one cast per pixel).
+            let mut entered = [(0.0 as Real, 0u32); MAX_ENTERED];
+            let mut n = 0;
+            let mut overflow = false;
+            for &(near, leaf) in items {
+                if near >= MAX_RANGE_M {
+                    break;
+                }
+                let t = slab.entry_aabb(&self.aabbs[leaf as usize], MAX_RANGE_M);
+                if t < MAX_RANGE_M {
+                    if n == MAX_ENTERED {
+                        overflow = true;
+                        break;
+                    }
+                    let mut k = n;
+                    while k > 0 && entered[k - 1].0 > t {
+                        entered[k] = entered[k - 1];
+                        k -= 1;
+                    }
+                    entered[k] = (t, leaf);
+                    n += 1;
+                }
+            }
+            let mut best = MAX_RANGE_M;
+            let mut found: Option<(usize, RayIntersection)> = None;
+            if overflow {
+                found = self.cast_prim(&ray, MAX_RANGE_M);
+            } else {
+                for &(t, leaf) in &entered[..n] {
+                    if t >= best {
+                        break;
+                    }
+                    if let Some(hit) = self.prims[leaf as usize].cast(&ray, best) {
+                        best = hit.time_of_impact;
+                        found = Some((leaf as usize, hit));
+                    }
+                }
+            }
+            match found {
                 Some((pi, hit)) => {
                     let prim = &self.prims[pi];
                     out.ids[i] = prim.object_id;

@@ -171,11 +171,11 @@ impl Material {
         let m = match self.pattern {
             Pattern::Plain => 0.15 * value_noise(x * 4.0, y * 4.0, salt),
             Pattern::Checker => {
-                let c = ((x.floor() as i64 + y.floor() as i64) & 1) as Real;
+                let c = ((floor_i(x) + floor_i(y)) & 1) as Real;
                 0.85 * c + 0.15 * value_noise(x * 3.0, y * 3.0, salt)
             }
             Pattern::Stripes => {
-                let c = if x.rem_euclid(1.0) < 0.5 { 1.0 } else { 0.0 };
+                let c = if fract(x) < 0.5 { 1.0 } else { 0.0 };
                 0.85 * c + 0.15 * value_noise(x * 2.0, y * 2.0, salt)
             }
             Pattern::Noise => {
@@ -184,23 +184,23 @@ impl Material {
             }
             Pattern::Wood => {
                 let w = x + 0.6 * value_noise(x * 0.5, y * 0.15, salt);
-                let f = w.rem_euclid(1.0);
+                let f = fract(w);
                 (1.0 - (f * 2.0 - 1.0).abs()).powi(3)
             }
             Pattern::Dots => {
-                let (cx, cy) = (x.floor(), y.floor());
-                let (ix, iy) = (cx as i32, cy as i32);
+                let (ix, iy) = (floor_i(x), floor_i(y));
+                let (cx, cy) = (ix as Real, iy as Real);
                 let jx = 0.25 + 0.5 * hash01(ix, iy, salt);
                 let jy = 0.25 + 0.5 * hash01(ix, iy, salt ^ 0x51ed);
                 let (dx, dy) = (x - cx - jx, y - cy - jy);
                 if dx * dx + dy * dy < 0.06 { 1.0 } else { 0.0 }
             }
             Pattern::Tiles => {
-                let (fx, fy) = (x.rem_euclid(1.0), y.rem_euclid(1.0));
+                let (fx, fy) = (fract(x), fract(y));
                 if fx < 0.05 || fy < 0.05 {
                     1.0
                 } else {
-                    0.3 * hash01(x.floor() as i32, y.floor() as i32, salt)
+                    0.3 * hash01(floor_i(x), floor_i(y), salt)
                 }
             }
         };
@@ -210,6 +210,20 @@ impl Material {
         }
         out
     }
+}
+
+/// `x.floor()` without a libm call (the x86-64 baseline has no rounding instruction); exact
+/// for |x| < 2^31, which texture coordinates in metres over millimetres always are.
+#[inline]
+fn floor_i(x: Real) -> i32 {
+    let i = x as i32;
+    if (i as Real) > x { i - 1 } else { i }
+}
+
+/// The fractional part `x - floor(x)`, in [0, 1).
+#[inline]
+fn fract(x: Real) -> Real {
+    x - floor_i(x) as Real
 }
 
 /// Integer hash to [0, 1) (a murmur3-style finaliser; stateless, so textures are pure).
@@ -227,10 +241,9 @@ fn hash01(x: i32, y: i32, salt: u32) -> Real {
 
 /// Smoothly interpolated lattice noise in [0, 1].
 fn value_noise(x: Real, y: Real, salt: u32) -> Real {
-    let (x0, y0) = (x.floor(), y.floor());
-    let (fx, fy) = (x - x0, y - y0);
+    let (ix, iy) = (floor_i(x), floor_i(y));
+    let (fx, fy) = (x - ix as Real, y - iy as Real);
     let (sx, sy) = (fx * fx * (3.0 - 2.0 * fx), fy * fy * (3.0 - 2.0 * fy));
-    let (ix, iy) = (x0 as i32, y0 as i32);
     let a = hash01(ix, iy, salt);
     let b = hash01(ix + 1, iy, salt);
     let c = hash01(ix, iy + 1, salt);

@@ -59,7 +59,7 @@ pub fn camera_link_pose(position: Point3, yaw: Real, pitch_down: Real) -> Iso3 {
 /// (at most about 1.05 m deep), near enough that a small room still has a loop.
 pub fn scan_inset(room: &Room) -> Real {
     let half_min = room.size_x.min(room.size_y) / 2.0;
-    (0.3 * 2.0 * half_min).clamp(1.15, 1.8).min(half_min - 0.25)
+    (0.3 * 2.0 * half_min).clamp(1.15, 1.5).min(half_min - 0.25)
 }
 
 /// Arc length of the scan loop, metres.
