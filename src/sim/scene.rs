@@ -4,33 +4,55 @@
 
 use super::SimError;
 use super::shape::{Material, Shape};
-use crate::geometry::math::{Iso3, Point3, Real, Vec3, iso_from_xyz_quat, iso_to_xyz_quat};
+use crate::geometry::math::{Iso3, Point3, Real, Vec3};
 use serde::{Deserialize, Serialize};
 
 /// Version of the `scene.json` layout.
 pub const SCENE_VERSION: u32 = 1;
 
-/// Serde form of an [`Iso3`]: translation and quaternion (x, y, z, w), the ROS order.
+/// Serde form of an [`Iso3`]: translation and quaternion (x, y, z, w), the ROS order, as
+/// `f32` so a scene read back writes the same bytes.
 pub(crate) mod pose_serde {
     use super::*;
+    use crate::geometry::math::{Translation3, UnitQuat};
     use serde::{Deserializer, Serializer};
 
     #[derive(Serialize, Deserialize)]
     #[serde(deny_unknown_fields)]
     struct PoseJson {
-        t: [f64; 3],
-        q: [f64; 4],
+        t: [Real; 3],
+        q: [Real; 4],
     }
 
     pub fn serialize<S: Serializer>(iso: &Iso3, s: S) -> Result<S::Ok, S::Error> {
-        let (t, q) = iso_to_xyz_quat(iso);
-        PoseJson { t, q }.serialize(s)
+        let q = iso.rotation.quaternion();
+        let t = iso.translation.vector;
+        PoseJson {
+            t: [t.x, t.y, t.z],
+            q: [q.i, q.j, q.k, q.w],
+        }
+        .serialize(s)
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Iso3, D::Error> {
         let p = PoseJson::deserialize(d)?;
-        iso_from_xyz_quat(p.t, p.q)
-            .ok_or_else(|| serde::de::Error::custom("pose with non-finite values or zero quaternion"))
+        let bad = || serde::de::Error::custom("pose with non-finite values or zero quaternion");
+        if p.t.iter().chain(p.q.iter()).any(|v| !v.is_finite()) {
+            return Err(bad());
+        }
+        let q = nalgebra::Quaternion::new(p.q[3], p.q[0], p.q[1], p.q[2]);
+        let norm = q.norm();
+        if norm < 1e-6 {
+            return Err(bad());
+        }
+        // A quaternion written by us is already unit: keep its bits (byte-identical round
+        // trips); anything else is normalised.
+        let rot = if (norm - 1.0).abs() < 1e-6 {
+            UnitQuat::new_unchecked(q)
+        } else {
+            UnitQuat::from_quaternion(q / norm)
+        };
+        Ok(Iso3::from_parts(Translation3::new(p.t[0], p.t[1], p.t[2]), rot))
     }
 }
 
