@@ -434,20 +434,43 @@ impl SimConfig {
         positive("sim.fx_px", self.fx_px as f64)?;
         positive("sim.fy_px", self.fy_px as f64)?;
         in_range("sim.min_mask_px", self.min_mask_px as f64, 1.0, 1e7)?;
-        in_range("sim.depth_noise_k_per_m", self.depth_noise_k_per_m as f64, 0.0, 1.0)?;
+        in_range(
+            "sim.depth_noise_k_per_m",
+            self.depth_noise_k_per_m as f64,
+            0.0,
+            1.0,
+        )?;
         for (key, rate) in [
             ("sim.depth_dropout_rate", self.depth_dropout_rate),
             ("sim.flying_pixel_rate", self.flying_pixel_rate),
             ("sim.label_miss_rate", self.label_miss_rate),
             ("sim.label_confusion_rate", self.label_confusion_rate),
             ("sim.label_over_segment_rate", self.label_over_segment_rate),
-            ("sim.label_under_segment_rate", self.label_under_segment_rate),
+            (
+                "sim.label_under_segment_rate",
+                self.label_under_segment_rate,
+            ),
         ] {
             in_range(key, rate as f64, 0.0, 1.0)?;
         }
-        in_range("sim.pose_noise_trans_m", self.pose_noise_trans_m as f64, 0.0, 1.0)?;
-        in_range("sim.pose_noise_rot_rad", self.pose_noise_rot_rad as f64, 0.0, 1.0)?;
-        in_range("sim.wrist_distance_m", self.wrist_distance_m as f64, 0.5, 3.0)?;
+        in_range(
+            "sim.pose_noise_trans_m",
+            self.pose_noise_trans_m as f64,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "sim.pose_noise_rot_rad",
+            self.pose_noise_rot_rad as f64,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "sim.wrist_distance_m",
+            self.wrist_distance_m as f64,
+            0.5,
+            3.0,
+        )?;
         Ok(())
     }
 }

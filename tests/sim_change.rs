@@ -23,7 +23,11 @@ fn levels_follow_the_paper() -> Result<(), SimError> {
         let mut last_stamp = plan.scan.last().map(|v| v.stamp_ns).unwrap_or(START_NS);
         for level in &plan.levels {
             let after = &level.scene;
-            assert!(after.physical_problems().is_empty(), "seed {seed} {:?}", level.level);
+            assert!(
+                after.physical_problems().is_empty(),
+                "seed {seed} {:?}",
+                level.level
+            );
             assert!(!level.changes.is_empty());
             assert_eq!(level.views.len() % 9, 0, "nine wrist views per region");
             for v in &level.views {
@@ -32,7 +36,9 @@ fn levels_follow_the_paper() -> Result<(), SimError> {
             }
             match level.level {
                 ChangeLevel::Minor => {
-                    let [c] = &level.changes[..] else { panic!("one object moves") };
+                    let [c] = &level.changes[..] else {
+                        panic!("one object moves")
+                    };
                     assert_eq!(c.what, ChangeWhat::Moved);
                     assert_eq!(c.parent_before, c.parent_after, "same support");
                     let d = dist(c.centroid_before, c.centroid_after);
@@ -60,14 +66,18 @@ fn levels_follow_the_paper() -> Result<(), SimError> {
                     }
                 }
                 ChangeLevel::Shift => {
-                    let [c] = &level.changes[..] else { panic!("one object moves") };
+                    let [c] = &level.changes[..] else {
+                        panic!("one object moves")
+                    };
                     assert_ne!(c.parent_before, c.parent_after, "another support");
                     let d = dist(c.centroid_before, c.centroid_after);
                     assert!(d > 1.0, "shifted only {d} m");
                     assert_eq!(level.views.len(), 18, "old and new place observed");
                 }
                 ChangeLevel::Removal => {
-                    let [c] = &level.changes[..] else { panic!("one object goes") };
+                    let [c] = &level.changes[..] else {
+                        panic!("one object goes")
+                    };
                     assert_eq!(c.what, ChangeWhat::Removed);
                     assert!(after.object(c.object_id).is_none());
                     assert!(before.object(c.object_id).is_some());
@@ -84,8 +94,17 @@ fn levels_follow_the_paper() -> Result<(), SimError> {
             }
             before = after.clone();
         }
-        let small_after = before.objects.iter().filter(|o| o.kind == ObjectKind::Small).count();
-        let small_before = plan.scene.objects.iter().filter(|o| o.kind == ObjectKind::Small).count();
+        let small_after = before
+            .objects
+            .iter()
+            .filter(|o| o.kind == ObjectKind::Small)
+            .count();
+        let small_before = plan
+            .scene
+            .objects
+            .iter()
+            .filter(|o| o.kind == ObjectKind::Small)
+            .count();
         assert_eq!(small_after, small_before, "one added, one removed");
     }
     Ok(())
@@ -105,7 +124,11 @@ fn a_small_recording_in_memory() -> Result<(), SimError> {
     let rec = record::record(2, &cfg, NoiseSelection::all(), false)?;
     assert_eq!(rec.scan.len(), 24);
     assert_eq!(rec.levels.len(), 4);
-    for f in rec.scan.iter().chain(rec.levels.iter().flat_map(|l| &l.frames)) {
+    for f in rec
+        .scan
+        .iter()
+        .chain(rec.levels.iter().flat_map(|l| &l.frames))
+    {
         assert_eq!((f.rgb.width, f.rgb.height), (160, 120));
         assert_eq!(f.depth.data.len(), 160 * 120);
         assert_eq!(f.mask.data.len(), 160 * 120);
@@ -113,8 +136,16 @@ fn a_small_recording_in_memory() -> Result<(), SimError> {
             assert!(d.id != 0 && d.score >= 0.25 && d.score < 1.0);
         }
     }
-    assert!(rec.scan.iter().any(|f| f.detections.iter().any(|d| d.class_name == "floor")));
-    assert!(rec.scan.iter().all(|f| f.detections.iter().all(|d| d.class_name != "ceiling")));
+    assert!(
+        rec.scan
+            .iter()
+            .any(|f| f.detections.iter().any(|d| d.class_name == "floor"))
+    );
+    assert!(
+        rec.scan
+            .iter()
+            .all(|f| f.detections.iter().all(|d| d.class_name != "ceiling"))
+    );
     let period = rec.scan[1].stamp_ns - rec.scan[0].stamp_ns;
     assert_eq!(period, 66_666_667, "15 Hz");
     for (l, lp) in rec.levels.iter().zip(ChangeLevel::ALL) {

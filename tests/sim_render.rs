@@ -10,7 +10,7 @@ use dovsg::sim::generate::generate_home;
 use dovsg::sim::record::{FrameSource, View};
 use dovsg::sim::trajectory::{camera_link_from_optical, d455_camera, scan_loop};
 use dovsg::sim::{NoiseSelection, RenderBuffers, RenderMode, Renderer, Scene, SimError};
-use parry3d::query::{Ray, RayCast};
+use parry3d::query::Ray;
 use std::collections::BTreeMap;
 
 fn cfg(frames: u32) -> SimConfig {
@@ -45,7 +45,9 @@ fn depth_at(d: &DepthImage, u: Real, v: Real) -> Option<Real> {
         d.get(iu, iv + 1)?,
         d.get(iu + 1, iv + 1)?,
     ];
-    let (lo, hi) = z.iter().fold((Real::MAX, 0.0 as Real), |(a, b), &x| (a.min(x), b.max(x)));
+    let (lo, hi) = z
+        .iter()
+        .fold((Real::MAX, 0.0 as Real), |(a, b), &x| (a.min(x), b.max(x)));
     if hi - lo > 0.03 {
         return None;
     }
@@ -71,15 +73,23 @@ fn depth_reprojects_between_frames_through_true_poses() -> Result<(), SimError> 
         let mut errors = Vec::new();
         for v in (0..480).step_by(3) {
             for u in (0..640).step_by(3) {
-                let Some(z) = fa.depth.get(u, v) else { continue };
+                let Some(z) = fa.depth.get(u, v) else {
+                    continue;
+                };
                 let p_b = b_from_map * (map_from_a * cam.back_project(u as Real, v as Real, z));
-                let Some(uv) = cam.project(&p_b) else { continue };
+                let Some(uv) = cam.project(&p_b) else {
+                    continue;
+                };
                 if let Some(zb) = depth_at(&fb.depth, uv.x, uv.y) {
                     errors.push((zb - p_b.z).abs());
                 }
             }
         }
-        assert!(errors.len() > 15_000, "frames {a}/{b}: only {} pixels overlap", errors.len());
+        assert!(
+            errors.len() > 15_000,
+            "frames {a}/{b}: only {} pixels overlap",
+            errors.len()
+        );
         errors.sort_by(|x, y| x.total_cmp(y));
         let median = errors[errors.len() / 2];
         assert!(median < 1e-3, "frames {a}/{b}: median error {median} m");
@@ -119,7 +129,8 @@ fn mask_pixels_hit_the_object_they_name() -> Result<(), SimError> {
     let mut checked = 0;
     for i in [5usize, 30] {
         let f = src.render(i, &views[i]);
-        let by_id: BTreeMap<u16, &dovsg::sim::Detection> = f.detections.iter().map(|d| (d.id, d)).collect();
+        let by_id: BTreeMap<u16, &dovsg::sim::Detection> =
+            f.detections.iter().map(|d| (d.id, d)).collect();
         let map_from_cam = f.true_map_from_camera_link * optical;
         let origin = Point3::from(map_from_cam.translation.vector);
         for v in (0..480u32).step_by(11) {
@@ -178,7 +189,12 @@ fn visible_objects_appear_in_three_scan_frames() -> Result<(), SimError> {
         let n = seen.get(&o.id).copied().unwrap_or(0);
         if o.visible {
             visible += 1;
-            assert!(n >= 3, "object {} ({}) visible but in {n} frames", o.id, o.class);
+            assert!(
+                n >= 3,
+                "object {} ({}) visible but in {n} frames",
+                o.id,
+                o.class
+            );
         }
         if o.hidden {
             assert_eq!(n, 0, "hidden object {} seen", o.id);
@@ -193,8 +209,10 @@ fn noise_is_bounded_and_selectable() -> Result<(), SimError> {
     let cfg = cfg(60);
     let scene = generate_home(21, &cfg)?;
     let views = views(&scene, 60);
-    let clean = FrameSource::new(&scene, &cfg, NoiseSelection::none(), 21, 0)?.render(20, &views[20]);
-    let noisy = FrameSource::new(&scene, &cfg, NoiseSelection::all(), 21, 0)?.render(20, &views[20]);
+    let clean =
+        FrameSource::new(&scene, &cfg, NoiseSelection::none(), 21, 0)?.render(20, &views[20]);
+    let noisy =
+        FrameSource::new(&scene, &cfg, NoiseSelection::all(), 21, 0)?.render(20, &views[20]);
     assert_eq!(clean.rgb, noisy.rgb, "colour has no noise");
     let n = clean.depth.data.len() as Real;
     let valid_clean = clean.depth.data.iter().filter(|&&z| z > 0.0).count() as Real;
@@ -210,7 +228,10 @@ fn noise_is_bounded_and_selectable() -> Result<(), SimError> {
     }
     norm_err.sort_by(|a, b| a.total_cmp(b));
     let iqr = norm_err[norm_err.len() * 3 / 4] - norm_err[norm_err.len() / 4];
-    assert!((1.2..1.5).contains(&iqr), "IQR {iqr} (1.349 for a unit normal)");
+    assert!(
+        (1.2..1.5).contains(&iqr),
+        "IQR {iqr} (1.349 for a unit normal)"
+    );
     let dt = (noisy.map_from_camera_link.translation.vector
         - clean.map_from_camera_link.translation.vector)
         .norm();

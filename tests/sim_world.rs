@@ -3,7 +3,7 @@
 
 use dovsg::config::SimConfig;
 use dovsg::sim::generate::{generate_home, generate_layout};
-use dovsg::sim::scene::{CONTACT_TOLERANCE_M, SUPPORT_TOLERANCE_M};
+use dovsg::sim::scene::SUPPORT_TOLERANCE_M;
 use dovsg::sim::{NoiseSelection, ObjectKind, Relation, Scene, SimError, record};
 use std::collections::BTreeSet;
 
@@ -16,8 +16,16 @@ fn layouts_are_physically_consistent_on_many_seeds() -> Result<(), SimError> {
         scene.check_structure()?;
         let problems = scene.physical_problems();
         assert!(problems.is_empty(), "seed {seed}: {problems:?}");
-        let small: Vec<_> = scene.objects.iter().filter(|o| o.kind == ObjectKind::Small).collect();
-        assert!(small.len() >= 15, "seed {seed}: only {} small objects", small.len());
+        let small: Vec<_> = scene
+            .objects
+            .iter()
+            .filter(|o| o.kind == ObjectKind::Small)
+            .collect();
+        assert!(
+            small.len() >= 15,
+            "seed {seed}: only {} small objects",
+            small.len()
+        );
         let classes: BTreeSet<_> = small.iter().map(|o| o.class.clone()).collect();
         assert!(classes.len() >= 10, "seed {seed}: {classes:?}");
         all_classes.extend(classes);
@@ -25,18 +33,39 @@ fn layouts_are_physically_consistent_on_many_seeds() -> Result<(), SimError> {
             match o.kind {
                 ObjectKind::Structure => assert!(o.relation.is_none() && o.parent.is_none()),
                 ObjectKind::Furniture => {
-                    assert_eq!((o.parent, o.relation), (None, Some(Relation::On)), "{}", o.id);
+                    assert_eq!(
+                        (o.parent, o.relation),
+                        (None, Some(Relation::On)),
+                        "{}",
+                        o.id
+                    );
                     let (lo, _) = o.aabb();
-                    assert!(lo.z.abs() < SUPPORT_TOLERANCE_M, "furniture {} floats", o.id);
+                    assert!(
+                        lo.z.abs() < SUPPORT_TOLERANCE_M,
+                        "furniture {} floats",
+                        o.id
+                    );
                 }
                 ObjectKind::Part => {
                     assert_eq!(o.relation, Some(Relation::Belong));
-                    let parent = o.parent.and_then(|p| scene.object(p)).expect("handle owner");
-                    assert!(parent.front.is_some(), "a handle belongs to a cabinet front");
+                    let parent = o
+                        .parent
+                        .and_then(|p| scene.object(p))
+                        .expect("handle owner");
+                    assert!(
+                        parent.front.is_some(),
+                        "a handle belongs to a cabinet front"
+                    );
                 }
                 ObjectKind::Small => {
-                    let gap = scene.support_gap(o).expect("small objects rest on something");
-                    assert!(gap <= SUPPORT_TOLERANCE_M, "seed {seed} object {} gap {gap}", o.id);
+                    let gap = scene
+                        .support_gap(o)
+                        .expect("small objects rest on something");
+                    assert!(
+                        gap <= SUPPORT_TOLERANCE_M,
+                        "seed {seed} object {} gap {gap}",
+                        o.id
+                    );
                     if o.relation == Some(Relation::Inside) {
                         assert!(o.hidden);
                         let cab = o.parent.and_then(|p| scene.object(p)).expect("cabinet");
@@ -64,7 +93,6 @@ fn layouts_are_physically_consistent_on_many_seeds() -> Result<(), SimError> {
         }
     }
     assert!(all_classes.len() >= 15, "{all_classes:?}");
-    assert!(CONTACT_TOLERANCE_M <= 1e-3);
     Ok(())
 }
 
@@ -79,12 +107,27 @@ fn homes_keep_only_what_the_scan_sees() -> Result<(), SimError> {
         assert!(scene.physical_problems().is_empty());
         let mut hidden = 0;
         for o in scene.objects.iter().filter(|o| o.kind == ObjectKind::Small) {
-            assert!(o.hidden != o.visible, "seed {seed} object {}: hidden xor visible", o.id);
+            assert!(
+                o.hidden != o.visible,
+                "seed {seed} object {}: hidden xor visible",
+                o.id
+            );
             hidden += o.hidden as usize;
         }
-        assert!(hidden >= 1, "seed {seed}: some objects are inside closed cabinets");
-        for o in scene.objects.iter().filter(|o| o.kind == ObjectKind::Furniture) {
-            assert!(o.visible, "seed {seed}: furniture {} ({}) unseen", o.id, o.class);
+        assert!(
+            hidden >= 1,
+            "seed {seed}: some objects are inside closed cabinets"
+        );
+        for o in scene
+            .objects
+            .iter()
+            .filter(|o| o.kind == ObjectKind::Furniture)
+        {
+            assert!(
+                o.visible,
+                "seed {seed}: furniture {} ({}) unseen",
+                o.id, o.class
+            );
         }
     }
     Ok(())
@@ -136,11 +179,17 @@ fn scene_json_round_trips_and_rejects_bad_input() -> Result<(), SimError> {
     ));
     let mut dup = scene.clone();
     dup.objects[1].id = dup.objects[0].id;
-    assert!(matches!(Scene::from_json(&dup.to_json()), Err(SimError::InvalidScene { .. })));
+    assert!(matches!(
+        Scene::from_json(&dup.to_json()),
+        Err(SimError::InvalidScene { .. })
+    ));
     let mut orphan = scene.clone();
     let last = orphan.objects.len() - 1;
     orphan.objects[last].parent = Some(10_000);
-    assert!(matches!(Scene::from_json(&orphan.to_json()), Err(SimError::InvalidScene { .. })));
+    assert!(matches!(
+        Scene::from_json(&orphan.to_json()),
+        Err(SimError::InvalidScene { .. })
+    ));
     let mut value: serde_json::Value =
         serde_json::from_str(&text).map_err(|source| SimError::Json { source })?;
     value["objects"][0]["pose"]["q"] = serde_json::json!([0.0, 0.0, 0.0, 0.0]);

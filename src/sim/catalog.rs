@@ -133,12 +133,30 @@ pub fn build_small(class: &str, rng: &mut ChaCha8Rng) -> Option<Vec<Part>> {
         "banana" => {
             let (r, hh) = (0.02 * s, 0.06 * s);
             let a = turned(
-                part(Shape::Capsule { half_height: hh, radius: r }, -0.035, 0.0, r, m),
+                part(
+                    Shape::Capsule {
+                        half_height: hh,
+                        radius: r,
+                    },
+                    -0.035,
+                    0.0,
+                    r,
+                    m,
+                ),
                 lying,
                 half_pi,
             );
             let b = turned(
-                part(Shape::Capsule { half_height: hh, radius: r }, 0.035, 0.0, r, m),
+                part(
+                    Shape::Capsule {
+                        half_height: hh,
+                        radius: r,
+                    },
+                    0.035,
+                    0.0,
+                    r,
+                    m,
+                ),
                 lying,
                 half_pi,
             );
@@ -146,7 +164,8 @@ pub fn build_small(class: &str, rng: &mut ChaCha8Rng) -> Option<Vec<Part>> {
             let mut a = a;
             let mut b = b;
             a.pose = Iso3::rotation(Vec3::z() * 0.35) * a.pose;
-            b.pose = Iso3::translation(0.0, 0.025, 0.0) * Iso3::rotation(Vec3::z() * -0.35) * b.pose;
+            b.pose =
+                Iso3::translation(0.0, 0.025, 0.0) * Iso3::rotation(Vec3::z() * -0.35) * b.pose;
             vec![a, b]
         }
         "book" => {
@@ -176,7 +195,16 @@ pub fn build_small(class: &str, rng: &mut ChaCha8Rng) -> Option<Vec<Part>> {
         "pen" => {
             let r = 0.007;
             vec![turned(
-                part(Shape::Capsule { half_height: 0.07 * s, radius: r }, 0.0, 0.0, r, m),
+                part(
+                    Shape::Capsule {
+                        half_height: 0.07 * s,
+                        radius: r,
+                    },
+                    0.0,
+                    0.0,
+                    r,
+                    m,
+                ),
                 lying,
                 half_pi,
             )]
@@ -191,7 +219,13 @@ pub fn build_small(class: &str, rng: &mut ChaCha8Rng) -> Option<Vec<Part>> {
             let h = 0.08 * s;
             vec![
                 part(bx(0.07 * s, 0.05 * s, h), 0.0, 0.0, h / 2.0, m),
-                part(Shape::Sphere { radius: 0.032 * s }, 0.0, 0.0, h + 0.03 * s, m2),
+                part(
+                    Shape::Sphere { radius: 0.032 * s },
+                    0.0,
+                    0.0,
+                    h + 0.03 * s,
+                    m2,
+                ),
             ]
         }
         _ => return None,
@@ -226,7 +260,10 @@ mod tests {
             let (lo, hi) = o.aabb();
             assert!(lo.z.abs() < 1e-4, "{class} bottom at {}", lo.z);
             assert!(hi.z > 0.005 && hi.z < 0.35, "{class} top at {}", hi.z);
-            assert!((hi.x - lo.x) < 0.3 && (hi.y - lo.y) < 0.3, "{class} too wide");
+            assert!(
+                (hi.x - lo.x) < 0.3 && (hi.y - lo.y) < 0.3,
+                "{class} too wide"
+            );
         }
         assert!(build_small("sofa", &mut rng).is_none());
     }

@@ -98,7 +98,12 @@ fn change(o: &Object, what: ChangeWhat, before: Option<&Object>, after: Option<&
 }
 
 /// Whether `id` is seen in at least [`VIS_MIN_FRAMES`] of the wrist views around `target`.
-fn seen_from_wrist(scene: &Scene, cfg: &SimConfig, target: &Point3, id: u32) -> Result<bool, SimError> {
+fn seen_from_wrist(
+    scene: &Scene,
+    cfg: &SimConfig,
+    target: &Point3,
+    id: u32,
+) -> Result<bool, SimError> {
     let cam = downscaled(
         &d455_camera(cfg.image_width, cfg.image_height, cfg.fx_px, cfg.fy_px),
         VIS_FACTOR,
@@ -114,7 +119,10 @@ fn movable(scene: &Scene, rng: &mut ChaCha8Rng) -> Vec<u32> {
         .objects
         .iter()
         .filter(|o| {
-            o.kind == ObjectKind::Small && o.visible && !o.hidden && o.relation == Some(Relation::On)
+            o.kind == ObjectKind::Small
+                && o.visible
+                && !o.hidden
+                && o.relation == Some(Relation::On)
         })
         .map(|o| o.id)
         .collect();
@@ -135,7 +143,9 @@ fn site_of(scene: &Scene, o: &Object) -> Option<Site> {
     let (lo, _) = o.aabb();
     sites.into_iter().find(|s| {
         let p = s.map_from_surface.inverse_transform_point(&c);
-        p.x.abs() <= s.half_x && p.y.abs() <= s.half_y && (lo.z - s.map_from_surface.translation.z).abs() < 0.01
+        p.x.abs() <= s.half_x
+            && p.y.abs() <= s.half_y
+            && (lo.z - s.map_from_surface.translation.z).abs() < 0.01
     })
 }
 
@@ -150,12 +160,19 @@ fn others_aabbs(scene: &Scene, site: &Site, skip: u32) -> Vec<(Point3, Point3)> 
 
 fn minor(scene: &Scene, cfg: &SimConfig, rng: &mut ChaCha8Rng) -> Result<LevelChange, SimError> {
     for id in movable(scene, rng) {
-        let Some(o) = scene.object(id).cloned() else { continue };
-        let Some(site) = site_of(scene, &o) else { continue };
+        let Some(o) = scene.object(id).cloned() else {
+            continue;
+        };
+        let Some(site) = site_of(scene, &o) else {
+            continue;
+        };
         let others = others_aabbs(scene, &site, id);
         let c0 = o.centroid();
         for _ in 0..40 {
-            let (d, a) = (rng.random_range(0.05..0.18), rng.random_range(0.0..std::f32::consts::TAU));
+            let (d, a) = (
+                rng.random_range(0.05..0.18),
+                rng.random_range(0.0..std::f32::consts::TAU),
+            );
             let turn = rng.random_range(-0.6..0.6);
             let mut pose = o.pose * Iso3::rotation(Vec3::z() * turn);
             pose.translation.vector += Vec3::new(d * a.cos(), d * a.sin(), 0.0);
@@ -163,7 +180,9 @@ fn minor(scene: &Scene, cfg: &SimConfig, rng: &mut ChaCha8Rng) -> Result<LevelCh
                 continue;
             }
             let mut after = scene.clone();
-            let Some(moved) = after.object_mut(id) else { continue };
+            let Some(moved) = after.object_mut(id) else {
+                continue;
+            };
             moved.pose = pose;
             let moved = moved.clone();
             let shift = (moved.centroid() - c0).norm();
@@ -231,7 +250,11 @@ pub fn open_front(scene: &mut Scene, cabinet: u32) -> Option<Vec<u32>> {
     Some(revealed)
 }
 
-fn appearance(scene: &Scene, cfg: &SimConfig, rng: &mut ChaCha8Rng) -> Result<LevelChange, SimError> {
+fn appearance(
+    scene: &Scene,
+    cfg: &SimConfig,
+    rng: &mut ChaCha8Rng,
+) -> Result<LevelChange, SimError> {
     let mut after = scene.clone();
     let mut changes = Vec::new();
     let mut regions = Vec::new();
@@ -239,17 +262,26 @@ fn appearance(scene: &Scene, cfg: &SimConfig, rng: &mut ChaCha8Rng) -> Result<Le
         .objects
         .iter()
         .filter(|o| o.front.is_some_and(|f| !f.open))
-        .filter(|o| scene.objects.iter().any(|c| c.parent == Some(o.id) && c.hidden))
+        .filter(|o| {
+            scene
+                .objects
+                .iter()
+                .any(|c| c.parent == Some(o.id) && c.hidden)
+        })
         .map(|o| o.id)
         .collect();
     cabinets.shuffle(rng);
     for cab in cabinets {
         let mut trial = after.clone();
-        let Some(revealed) = open_front(&mut trial, cab) else { continue };
+        let Some(revealed) = open_front(&mut trial, cab) else {
+            continue;
+        };
         if !trial.physical_problems().is_empty() {
             continue;
         }
-        let Some(first) = revealed.first().and_then(|&id| trial.object(id)) else { continue };
+        let Some(first) = revealed.first().and_then(|&id| trial.object(id)) else {
+            continue;
+        };
         let target = first.centroid();
         if !seen_from_wrist(&trial, cfg, &target, first.id)? {
             continue;
@@ -273,8 +305,12 @@ fn appearance(scene: &Scene, cfg: &SimConfig, rng: &mut ChaCha8Rng) -> Result<Le
     sites.shuffle(rng);
     'sites: for site in sites.iter().take(12) {
         let class = SMALL_CLASSES[rng.random_range(0..SMALL_CLASSES.len())];
-        let Some(parts) = build_small(class, rng) else { continue };
-        let Some(pose) = find_pose(&after, site, &parts, &[], &[], 30, rng) else { continue };
+        let Some(parts) = build_small(class, rng) else {
+            continue;
+        };
+        let Some(pose) = find_pose(&after, site, &parts, &[], &[], 30, rng) else {
+            continue;
+        };
         let id = after.next_id();
         let o = Object {
             id,
@@ -291,7 +327,9 @@ fn appearance(scene: &Scene, cfg: &SimConfig, rng: &mut ChaCha8Rng) -> Result<Le
         };
         let mut trial = after.clone();
         trial.objects.push(o.clone());
-        if !trial.physical_problems().is_empty() || !seen_from_wrist(&trial, cfg, &o.centroid(), id)? {
+        if !trial.physical_problems().is_empty()
+            || !seen_from_wrist(&trial, cfg, &o.centroid(), id)?
+        {
             continue 'sites;
         }
         changes.push(change(&o, ChangeWhat::Added, None, Some(&o)));
@@ -319,7 +357,9 @@ fn shift(scene: &Scene, cfg: &SimConfig, rng: &mut ChaCha8Rng) -> Result<LevelCh
         .filter(|s| s.relation == Relation::On)
         .collect();
     for id in movable(scene, rng).into_iter().take(8) {
-        let Some(o) = scene.object(id).cloned() else { continue };
+        let Some(o) = scene.object(id).cloned() else {
+            continue;
+        };
         let c0 = o.centroid();
         let mut far: Vec<(Real, &Site)> = sites
             .iter()
@@ -329,14 +369,20 @@ fn shift(scene: &Scene, cfg: &SimConfig, rng: &mut ChaCha8Rng) -> Result<LevelCh
         far.sort_by(|a, b| b.0.total_cmp(&a.0));
         let keep = far.iter().filter(|(d, _)| *d >= 1.5).count().max(3);
         for (_, site) in far.into_iter().take(keep.min(6)) {
-            let Some(pose) = find_pose(scene, site, &o.parts, &[id], &[], 30, rng) else { continue };
+            let Some(pose) = find_pose(scene, site, &o.parts, &[id], &[], 30, rng) else {
+                continue;
+            };
             let mut after = scene.clone();
-            let Some(moved) = after.object_mut(id) else { continue };
+            let Some(moved) = after.object_mut(id) else {
+                continue;
+            };
             moved.pose = pose;
             moved.parent = site.parent;
             moved.relation = Some(Relation::On);
             let moved = moved.clone();
-            if !after.physical_problems().is_empty() || !seen_from_wrist(&after, cfg, &moved.centroid(), id)? {
+            if !after.physical_problems().is_empty()
+                || !seen_from_wrist(&after, cfg, &moved.centroid(), id)?
+            {
                 continue;
             }
             return Ok(LevelChange {

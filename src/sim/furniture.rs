@@ -125,13 +125,21 @@ pub fn table(rng: &mut ChaCha8Rng) -> Built {
         rng.random_range(0.72..0.77),
     );
     let top_m = wood(rng);
-    let leg_m = if rng.random_bool(0.5) { top_m } else { paint(rng) };
+    let leg_m = if rng.random_bool(0.5) {
+        top_m
+    } else {
+        paint(rng)
+    };
     let t = 0.03;
     let mut parts = vec![boxed([w, d, t], [0.0, 0.0, h - t / 2.0], top_m)];
     for (sx, sy) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
         parts.push(boxed(
             [0.05, 0.05, h - t],
-            [sx * (w / 2.0 - 0.065), sy * (d / 2.0 - 0.065), (h - t) / 2.0],
+            [
+                sx * (w / 2.0 - 0.065),
+                sy * (d / 2.0 - 0.065),
+                (h - t) / 2.0,
+            ],
             leg_m,
         ));
     }
@@ -150,7 +158,11 @@ pub fn table(rng: &mut ChaCha8Rng) -> Built {
 
 /// A chair facing +y (seat, four legs, a back at -y).
 pub fn chair(rng: &mut ChaCha8Rng) -> Built {
-    let m = if rng.random_bool(0.5) { wood(rng) } else { paint(rng) };
+    let m = if rng.random_bool(0.5) {
+        wood(rng)
+    } else {
+        paint(rng)
+    };
     let (s, seat_z, t) = (0.42, 0.45, 0.04);
     let mut parts = vec![boxed([s, s, t], [0.0, 0.0, seat_z + t / 2.0], m)];
     for (sx, sy) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
@@ -204,7 +216,11 @@ pub fn door_cabinet(rng: &mut ChaCha8Rng) -> Built {
         rng.random_range(0.65..0.9),
     );
     let (t, p) = (PANEL_M, PLINTH_M);
-    let m = if rng.random_bool(0.5) { wood(rng) } else { paint(rng) };
+    let m = if rng.random_bool(0.5) {
+        wood(rng)
+    } else {
+        paint(rng)
+    };
     let door_m = if rng.random_bool(0.6) { m } else { paint(rng) };
     let mut parts = carcass(w, d, h, m);
     parts.push(front_part(boxed(
@@ -253,7 +269,11 @@ pub fn drawer_cabinet(rng: &mut ChaCha8Rng) -> Built {
         rng.random_range(0.55..0.8),
     );
     let (t, p) = (PANEL_M, PLINTH_M);
-    let m = if rng.random_bool(0.5) { wood(rng) } else { paint(rng) };
+    let m = if rng.random_bool(0.5) {
+        wood(rng)
+    } else {
+        paint(rng)
+    };
     let front_m = if rng.random_bool(0.6) { m } else { paint(rng) };
     let mut parts = carcass(w, d, h, m);
     // The drawer: front panel, bottom resting on the interior floor, two sides and a back,
@@ -321,7 +341,11 @@ pub fn shelf(rng: &mut ChaCha8Rng) -> Built {
         rng.random_range(1.15..1.45),
     );
     let t = PANEL_M;
-    let m = if rng.random_bool(0.5) { wood(rng) } else { paint(rng) };
+    let m = if rng.random_bool(0.5) {
+        wood(rng)
+    } else {
+        paint(rng)
+    };
     let mut parts = vec![
         boxed([t, d, h], [-w / 2.0 + t / 2.0, 0.0, h / 2.0], m),
         boxed([t, d, h], [w / 2.0 - t / 2.0, 0.0, h / 2.0], m),
@@ -333,7 +357,11 @@ pub fn shelf(rng: &mut ChaCha8Rng) -> Built {
     let tops: Vec<Real> = (0..n).map(|k| lowest + step * k as Real).collect();
     let mut surfaces = Vec::new();
     for (k, &z) in tops.iter().enumerate() {
-        parts.push(boxed([w - 2.0 * t, d - t, t], [0.0, t / 2.0, z - t / 2.0], m));
+        parts.push(boxed(
+            [w - 2.0 * t, d - t, t],
+            [0.0, t / 2.0, z - t / 2.0],
+            m,
+        ));
         let clearance = match tops.get(k + 1) {
             Some(next) => next - t - z,
             None => 0.3,
@@ -387,11 +415,7 @@ pub fn floor(size_x: Real, size_y: Real, rng: &mut ChaCha8Rng) -> Vec<Part> {
 /// A wall slab of `length` along its local x, interior face at local y = 0 facing +y, with
 /// 1-2 posters (busy textures, so walls carry image features).
 pub fn wall(length: Real, height: Real, rng: &mut ChaCha8Rng, m: Material) -> Vec<Part> {
-    let mut parts = vec![boxed(
-        [length, 0.1, height],
-        [0.0, -0.05, height / 2.0],
-        m,
-    )];
+    let mut parts = vec![boxed([length, 0.1, height], [0.0, -0.05, height / 2.0], m)];
     let n = if length > 4.0 { 2 } else { 1 };
     for k in 0..n {
         let (pw, ph) = (rng.random_range(0.4..0.9), rng.random_range(0.3..0.7));

@@ -5,7 +5,7 @@
 use super::SimError;
 use super::catalog::{SMALL_CLASSES, build_small};
 use super::furniture::{self, Built};
-use super::placement::{Keepout, Site, floor_sites, find_pose, furniture_sites, pick_site};
+use super::placement::{Keepout, Site, find_pose, floor_sites, furniture_sites, pick_site};
 use super::render::{RenderBuffers, RenderMode, Renderer};
 use super::scene::{Object, ObjectKind, Problem, Relation, Room, SCENE_VERSION, Scene};
 use super::trajectory::{camera_link_from_optical, d455_camera, downscaled, scan_inset, scan_loop};
@@ -86,7 +86,13 @@ impl Builder {
         self.objects.last().map_or(1, |o| o.id + 1)
     }
 
-    fn push(&mut self, class: &str, kind: ObjectKind, pose: Iso3, parts: Vec<super::scene::Part>) -> u32 {
+    fn push(
+        &mut self,
+        class: &str,
+        kind: ObjectKind,
+        pose: Iso3,
+        parts: Vec<super::scene::Part>,
+    ) -> u32 {
         let id = self.next_id();
         let relation = (kind != ObjectKind::Structure).then_some(Relation::On);
         self.objects.push(Object {
@@ -179,7 +185,12 @@ fn place_furniture(
 ) -> Vec<Keepout> {
     let perimeter = 2.0 * (room.size_x + room.size_y);
     let total = ((perimeter / 2.2).round() as usize).clamp(4, 12);
-    let mut kinds = vec![Kind::Table, Kind::DoorCabinet, Kind::Shelf, Kind::DrawerCabinet];
+    let mut kinds = vec![
+        Kind::Table,
+        Kind::DoorCabinet,
+        Kind::Shelf,
+        Kind::DrawerCabinet,
+    ];
     while kinds.len() < total {
         kinds.push(match rng.random_range(0..10) {
             0..=2 => Kind::Table,
@@ -216,14 +227,22 @@ fn place_furniture(
             let dist = WALL_GAP_M - built.y_back;
             let pos = w.origin + w.tangent * s + w.normal * dist;
             let pose = Iso3::new(pos, Vec3::z() * w.yaw);
-            let fp = footprint(&pose, -built.half_w, built.half_w, built.y_back, built.y_front);
+            let fp = footprint(
+                &pose,
+                -built.half_w,
+                built.half_w,
+                built.y_back,
+                built.y_front,
+            );
             // A table gets a chair in front of it (most of the time), seat half under the top.
             let chair = (kind == Kind::Table && rng.random_bool(0.7)).then(|| {
                 let c = furniture::chair(rng);
                 let depth = built.y_front - built.y_back;
                 // The seat passes between the table's front legs (inner edges at half_w - 0.09).
-                let along = rng.random_range(-1.0..=1.0) * (built.half_w - 0.09 - c.half_w - 0.02).max(0.0);
-                let cpos = w.origin + w.tangent * (s + along) + w.normal * (WALL_GAP_M + depth + 0.05);
+                let along =
+                    rng.random_range(-1.0..=1.0) * (built.half_w - 0.09 - c.half_w - 0.02).max(0.0);
+                let cpos =
+                    w.origin + w.tangent * (s + along) + w.normal * (WALL_GAP_M + depth + 0.05);
                 let cpose = Iso3::new(cpos, Vec3::z() * (w.yaw + PI));
                 let cfp = footprint(&cpose, -c.half_w, c.half_w, c.y_back, c.y_front);
                 (c, cpose, cfp)
@@ -244,7 +263,10 @@ fn place_furniture(
             b.push_furniture(built, pose);
             if let Some((c, cpose, cfp)) = chair {
                 placed.push(cfp);
-                keepouts.push(([cfp.0[0] - 0.05, cfp.0[1] - 0.05], [cfp.1[0] + 0.05, cfp.1[1] + 0.05]));
+                keepouts.push((
+                    [cfp.0[0] - 0.05, cfp.0[1] - 0.05],
+                    [cfp.1[0] + 0.05, cfp.1[1] + 0.05],
+                ));
                 b.push_furniture(c, cpose);
             }
             break;
@@ -256,10 +278,16 @@ fn place_furniture(
 /// Small objects: about one inside each cabinet (hidden), the rest on furniture tops and
 /// boards (80 %) and the floor strips along the walls (20 %). Classes cycle through the
 /// catalogue so a home holds a variety.
-fn place_small_objects(scene: &mut Scene, keepouts: &[Keepout], count: usize, rng: &mut ChaCha8Rng) {
+fn place_small_objects(
+    scene: &mut Scene,
+    keepouts: &[Keepout],
+    count: usize,
+    rng: &mut ChaCha8Rng,
+) {
     let sites = furniture_sites(scene);
-    let (inside, on): (Vec<Site>, Vec<Site>) =
-        sites.into_iter().partition(|s| s.relation == Relation::Inside);
+    let (inside, on): (Vec<Site>, Vec<Site>) = sites
+        .into_iter()
+        .partition(|s| s.relation == Relation::Inside);
     let floor = floor_sites(&scene.room, scan_inset(&scene.room) - 0.5);
     let mut classes: Vec<&str> = SMALL_CLASSES.to_vec();
     classes.shuffle(rng);
@@ -315,7 +343,9 @@ fn place_small_objects(scene: &mut Scene, keepouts: &[Keepout], count: usize, rn
 fn remove_inconsistent(scene: &mut Scene, seed: u64) -> Result<(), SimError> {
     let problems = scene.physical_problems();
     let is_small = |scene: &Scene, id: u32| {
-        scene.object(id).is_some_and(|o| o.kind == ObjectKind::Small)
+        scene
+            .object(id)
+            .is_some_and(|o| o.kind == ObjectKind::Small)
     };
     let mut drop = Vec::new();
     for p in &problems {
@@ -354,7 +384,11 @@ fn remove_inconsistent(scene: &mut Scene, seed: u64) -> Result<(), SimError> {
 
 /// For every object id, the number of scan frames (of the loop with `frames` poses) in which
 /// it covers at least [`VIS_MIN_SAMPLES`] samples at 1/[`VIS_FACTOR`] resolution. Sorted by id.
-pub fn scan_visibility(scene: &Scene, cfg: &SimConfig, frames: usize) -> Result<BTreeMap<u32, u32>, SimError> {
+pub fn scan_visibility(
+    scene: &Scene,
+    cfg: &SimConfig,
+    frames: usize,
+) -> Result<BTreeMap<u32, u32>, SimError> {
     let poses = scan_loop(&scene.room, frames);
     let cam = downscaled(
         &d455_camera(cfg.image_width, cfg.image_height, cfg.fx_px, cfg.fy_px),

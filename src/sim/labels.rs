@@ -26,7 +26,10 @@ impl BBox {
     /// Centre and size, the `vision_msgs/BoundingBox2D` form.
     pub fn center_size(&self) -> ([Real; 2], [Real; 2]) {
         (
-            [(self.u_min + self.u_max) / 2.0, (self.v_min + self.v_max) / 2.0],
+            [
+                (self.u_min + self.u_max) / 2.0,
+                (self.v_min + self.v_max) / 2.0,
+            ],
             [self.u_max - self.u_min, self.v_max - self.v_min],
         )
     }
@@ -196,7 +199,10 @@ impl Labeler {
                 .copied()
                 .max_by_key(|&id| (extents[id as usize].count, std::cmp::Reverse(id)))
                 .unwrap_or(members[0]);
-            let class = self.emitted(largest).map(|o| o.0.clone()).unwrap_or_default();
+            let class = self
+                .emitted(largest)
+                .map(|o| o.0.clone())
+                .unwrap_or_default();
             let merged = members.len() > 1;
             let idx = segments.len();
             for &m in &members {
@@ -204,11 +210,15 @@ impl Labeler {
             }
             let e = extents[largest as usize];
             let over = self.noise.is_some_and(|z| {
-                !merged
-                    && e.count >= 2 * self.min_mask_px
-                    && rng.random_bool(z.over_segment as f64)
+                !merged && e.count >= 2 * self.min_mask_px && rng.random_bool(z.over_segment as f64)
             });
-            let score_range = if merged { (0.45, 0.75) } else if over { (0.5, 0.85) } else { (0.75, 0.98) };
+            let score_range = if merged {
+                (0.45, 0.75)
+            } else if over {
+                (0.5, 0.85)
+            } else {
+                (0.75, 0.98)
+            };
             segments.push(Segment {
                 members: members.clone(),
                 class: class.clone(),
@@ -217,7 +227,11 @@ impl Labeler {
             });
             if over {
                 let vertical = e.u1 - e.u0 >= e.v1 - e.v0;
-                let at = if vertical { (e.u0 + e.u1 + 1) / 2 } else { (e.v0 + e.v1 + 1) / 2 };
+                let at = if vertical {
+                    (e.u0 + e.u1).div_ceil(2)
+                } else {
+                    (e.v0 + e.v1).div_ceil(2)
+                };
                 split_of[largest as usize] = Some(Split {
                     vertical,
                     at,
@@ -308,9 +322,9 @@ impl Labeler {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::math::Iso3;
     use crate::sim::scene::{Object, Relation, Room, SCENE_VERSION};
     use crate::sim::shape::{Material, Pattern, Shape};
-    use crate::geometry::math::Iso3;
     use rand::SeedableRng;
 
     fn scene(classes: &[&str]) -> Scene {
@@ -324,14 +338,22 @@ mod tests {
         Scene {
             version: SCENE_VERSION,
             seed: 0,
-            room: Room { size_x: 3.0, size_y: 3.0, height: 2.5 },
+            room: Room {
+                size_x: 3.0,
+                size_y: 3.0,
+                height: 2.5,
+            },
             objects: classes
                 .iter()
                 .enumerate()
                 .map(|(i, c)| Object {
                     id: i as u32 + 1,
                     class: c.to_string(),
-                    kind: if *c == "floor" { ObjectKind::Structure } else { ObjectKind::Small },
+                    kind: if *c == "floor" {
+                        ObjectKind::Structure
+                    } else {
+                        ObjectKind::Small
+                    },
                     pose: Iso3::identity(),
                     parts: vec![crate::sim::scene::Part {
                         shape: Shape::Sphere { radius: 0.1 },
@@ -355,7 +377,13 @@ mod tests {
         (0..200)
             .map(|i| {
                 let (u, v) = (i % 20, i / 20);
-                if v == 0 { 1 } else if u < 10 { 2 } else { 3 }
+                if v == 0 {
+                    1
+                } else if u < 10 {
+                    2
+                } else {
+                    3
+                }
             })
             .collect()
     }
@@ -363,7 +391,10 @@ mod tests {
     #[test]
     fn clean_labels_follow_the_id_buffer() {
         let s = scene(&["floor", "mug", "cup"]);
-        let cfg = SimConfig { min_mask_px: 5, ..SimConfig::default() };
+        let cfg = SimConfig {
+            min_mask_px: 5,
+            ..SimConfig::default()
+        };
         let lab = Labeler::new(&s, &cfg, false);
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         let ids = ids();
@@ -378,7 +409,15 @@ mod tests {
         }
         let mug = dets.iter().find(|d| d.class_name == "mug").expect("mug");
         assert_eq!(mug.area_px, 90);
-        assert_eq!(mug.bbox, BBox { u_min: -0.5, v_min: 0.5, u_max: 9.5, v_max: 9.5 });
+        assert_eq!(
+            mug.bbox,
+            BBox {
+                u_min: -0.5,
+                v_min: 0.5,
+                u_max: 9.5,
+                v_max: 9.5
+            }
+        );
         // Ids are redrawn per frame.
         let (again, _) = lab.label(&ids, 20, 10, &mut rng);
         assert_ne!(
@@ -386,7 +425,11 @@ mod tests {
             again.iter().map(|d| d.id).collect::<Vec<_>>()
         );
         // Excluded classes and tiny masks vanish; a wrong-size buffer gives nothing.
-        let cfg2 = SimConfig { exclude_classes: vec!["floor".into()], min_mask_px: 91, ..cfg.clone() };
+        let cfg2 = SimConfig {
+            exclude_classes: vec!["floor".into()],
+            min_mask_px: 91,
+            ..cfg.clone()
+        };
         let (few, mask2) = Labeler::new(&s, &cfg2, false).label(&ids, 20, 10, &mut rng);
         assert!(few.is_empty(), "{few:?}");
         assert!(mask2.data.iter().all(|&m| m == 0));
@@ -413,17 +456,28 @@ mod tests {
         let under = always(|c| c.label_under_segment_rate = 1.0);
         let (d, _) = Labeler::new(&s, &under, true).label(&ids, 20, 10, &mut rng);
         assert_eq!(d.len(), 2, "mug and cup touch: merged into one");
-        assert!(d.iter().any(|x| x.object_ids == vec![2, 3] && x.area_px == 180));
+        assert!(
+            d.iter()
+                .any(|x| x.object_ids == vec![2, 3] && x.area_px == 180)
+        );
         let over = always(|c| c.label_over_segment_rate = 1.0);
         let (d, _) = Labeler::new(&s, &over, true).label(&ids, 20, 10, &mut rng);
         assert_eq!(d.len(), 6, "every object split in two: {d:?}");
         let miss = always(|c| c.label_miss_rate = 1.0);
-        assert!(Labeler::new(&s, &miss, true).label(&ids, 20, 10, &mut rng).0.is_empty());
+        assert!(
+            Labeler::new(&s, &miss, true)
+                .label(&ids, 20, 10, &mut rng)
+                .0
+                .is_empty()
+        );
         let conf = always(|c| c.label_confusion_rate = 1.0);
         let (d, _) = Labeler::new(&s, &conf, true).label(&ids, 20, 10, &mut rng);
         let classes: Vec<&str> = d.iter().map(|x| x.class_name.as_str()).collect();
         assert!(classes.contains(&"cup") && classes.contains(&"mug") && classes.contains(&"floor"));
-        let mug_obj = d.iter().find(|x| x.object_ids == vec![2]).expect("mug object");
+        let mug_obj = d
+            .iter()
+            .find(|x| x.object_ids == vec![2])
+            .expect("mug object");
         assert_eq!(mug_obj.class_name, "cup", "mug is confused with cup");
     }
 }

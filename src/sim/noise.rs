@@ -55,7 +55,9 @@ impl NoiseSelection {
 /// A random stream for one purpose and frame, independent of every other stream, so frames
 /// can be rendered in any order (or alone) and still come out the same.
 pub fn stream_rng(seed: u64, stream: u64, index: u64) -> ChaCha8Rng {
-    let mut z = seed ^ stream.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ index.wrapping_mul(0xd1b5_4a32_d192_ed03);
+    let mut z = seed
+        ^ stream.wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        ^ index.wrapping_mul(0xd1b5_4a32_d192_ed03);
     // splitmix64 finaliser
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
@@ -168,16 +170,22 @@ mod tests {
         let dropped = n - valid.len();
         assert!((250..550).contains(&dropped), "{dropped} dropouts of {n}");
         let mean = valid.iter().sum::<Real>() / valid.len() as Real;
-        let sd = (valid.iter().map(|z| (z - mean).powi(2)).sum::<Real>() / valid.len() as Real).sqrt();
+        let sd =
+            (valid.iter().map(|z| (z - mean).powi(2)).sum::<Real>() / valid.len() as Real).sqrt();
         assert!((mean - 2.0).abs() < 1e-3, "{mean}");
-        assert!((sd - 0.0048).abs() < 0.0003, "sigma {sd} (expected 0.0012 * 4)");
+        assert!(
+            (sd - 0.0048).abs() < 0.0003,
+            "sigma {sd} (expected 0.0012 * 4)"
+        );
     }
 
     #[test]
     fn flying_pixels_sit_between_the_sides_of_an_edge() {
         let mut rng = stream_rng(5, 0, 0);
         // Left half at 1 m, right half at 3 m.
-        let data: Vec<Real> = (0..100).map(|i| if i % 10 < 5 { 1.0 } else { 3.0 }).collect();
+        let data: Vec<Real> = (0..100)
+            .map(|i| if i % 10 < 5 { 1.0 } else { 3.0 })
+            .collect();
         let mut d = DepthImage::from_raw(10, 10, data).expect("size");
         let noise = DepthNoise {
             k_per_m: 0.0,

@@ -105,7 +105,8 @@ pub fn find_pose(
         let yaw = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
         let x = rng.random_range(-site.half_x..=site.half_x);
         let y = rng.random_range(-site.half_y..=site.half_y);
-        let pose = site.map_from_surface * Iso3::translation(x, y, 0.0) * Iso3::rotation(Vec3::z() * yaw);
+        let pose =
+            site.map_from_surface * Iso3::translation(x, y, 0.0) * Iso3::rotation(Vec3::z() * yaw);
         fits(&pose, site, parts, &others, keepouts).then_some(pose)
     })
 }
@@ -124,9 +125,11 @@ pub fn fits(
     }
     for cx in [aabb.0.x, aabb.1.x] {
         for cy in [aabb.0.y, aabb.1.y] {
-            let p = site
-                .map_from_surface
-                .inverse_transform_point(&Point3::new(cx, cy, site.map_from_surface.translation.z));
+            let p = site.map_from_surface.inverse_transform_point(&Point3::new(
+                cx,
+                cy,
+                site.map_from_surface.translation.z,
+            ));
             if p.x.abs() > site.half_x - GAP_M || p.y.abs() > site.half_y - GAP_M {
                 return false;
             }

@@ -33,7 +33,14 @@ fn write_png(
 
 /// Saves an RGB image.
 pub fn save_rgb(path: &Path, im: &RgbImage) -> Result<(), SimError> {
-    write_png(path, im.width, im.height, png::ColorType::Rgb, png::BitDepth::Eight, &im.data)
+    write_png(
+        path,
+        im.width,
+        im.height,
+        png::ColorType::Rgb,
+        png::BitDepth::Eight,
+        &im.data,
+    )
 }
 
 /// Saves depth as 16-bit grey in millimetres (the `16UC1` values; 0 = no depth).
@@ -86,7 +93,14 @@ pub fn save_depth_color(path: &Path, depth: &DepthImage, max_m: Real) -> Result<
             }
         })
         .collect();
-    write_png(path, depth.width, depth.height, png::ColorType::Rgb, png::BitDepth::Eight, &data)
+    write_png(
+        path,
+        depth.width,
+        depth.height,
+        png::ColorType::Rgb,
+        png::BitDepth::Eight,
+        &data,
+    )
 }
 
 /// A distinct colour per mask id (0 = black).
@@ -108,7 +122,14 @@ pub fn id_color(id: u16) -> [u8; 3] {
 /// Saves a mask in false colour (one colour per detection id).
 pub fn save_mask_color(path: &Path, mask: &MaskImage) -> Result<(), SimError> {
     let data: Vec<u8> = mask.data.iter().flat_map(|&id| id_color(id)).collect();
-    write_png(path, mask.width, mask.height, png::ColorType::Rgb, png::BitDepth::Eight, &data)
+    write_png(
+        path,
+        mask.width,
+        mask.height,
+        png::ColorType::Rgb,
+        png::BitDepth::Eight,
+        &data,
+    )
 }
 
 /// Saves `<stem>_rgb.png`, `<stem>_depth.png` (false colour, 0-5 m), `<stem>_depth_mm.png`
@@ -141,7 +162,10 @@ mod tests {
         rgb.put(1, 1, [10, 20, 30]);
         let path = dir.path().join("c.png");
         save_rgb(&path, &rgb)?;
-        let bytes = std::fs::read(&path).map_err(|source| SimError::Io { path: path.clone(), source })?;
+        let bytes = std::fs::read(&path).map_err(|source| SimError::Io {
+            path: path.clone(),
+            source,
+        })?;
         assert_eq!(&bytes[1..4], b"PNG");
         let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
         let mut reader = decoder.read_info().expect("png header");

@@ -105,7 +105,7 @@ pub fn plan(seed: u64, cfg: &SimConfig) -> Result<Plan, SimError> {
         })
         .collect();
     let mut t = START_NS + scan.len() as u64 * period;
-    let mut rng = stream_rng(seed, 0xc4a9_6e, 0);
+    let mut rng = stream_rng(seed, 0x00c4_a96e, 0);
     let mut current = scene.clone();
     let mut levels = Vec::new();
     for level in ChangeLevel::ALL {
@@ -185,8 +185,12 @@ impl FrameSource {
     /// the same frame, whatever was rendered before.
     pub fn render(&mut self, index: usize, view: &View) -> Frame {
         let map_from_optical = view.map_from_camera_link * self.optical;
-        self.renderer
-            .render(&self.camera, &map_from_optical, RenderMode::Full, &mut self.buffers);
+        self.renderer.render(
+            &self.camera,
+            &map_from_optical,
+            RenderMode::Full,
+            &mut self.buffers,
+        );
         let rng = |k: u64| stream_rng(self.seed, self.stream * 4 + k, index as u64);
         let mut depth = self.buffers.depth.clone();
         if self.noise.depth {
@@ -243,7 +247,9 @@ fn progress_bar(len: usize, label: Option<&str>) -> ProgressBar {
         return ProgressBar::hidden();
     };
     let bar = ProgressBar::with_draw_target(Some(len as u64), ProgressDrawTarget::stderr());
-    if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} frames, {per_sec}, eta {eta}") {
+    if let Ok(style) =
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} frames, {per_sec}, eta {eta}")
+    {
         bar.set_style(style.progress_chars("=> "));
     }
     bar.set_message(label.to_string());

@@ -11,7 +11,7 @@ use super::scene::Scene;
 use super::shape::{Material, ParryShape};
 use crate::geometry::camera::Pinhole;
 use crate::geometry::image::{DepthImage, RgbImage};
-use crate::geometry::math::{Iso3, Point3, Real, Vec3};
+use crate::geometry::math::{Iso3, Mat3, Point3, Real, Vec3};
 use parry3d::bounding_volume::Aabb;
 use parry3d::partitioning::{Bvh, BvhBuildStrategy, BvhNode};
 use parry3d::query::{Ray, RayCast, RayIntersection};
@@ -22,21 +22,58 @@ pub const MAX_RANGE_M: Real = 30.0;
 #[derive(Clone, Copy, Debug)]
 struct Prim {
     object_id: u32,
-    /// `map_from_shape` (parry3d's frame of the shape).
-    iso: Iso3,
+    /// `map_from_shape` (parry3d's frame of the shape), split for the inner loop.
+    rot: Mat3,
+    inv_rot: Mat3,
+    t: Vec3,
+    /// The light direction in the shape frame (so shading needs no transform).
+    light_local: Vec3,
     shape: ParryShape,
     material: Material,
 }
 
 impl Prim {
-    fn cast(&self, ray: &Ray, max_toi: Real) -> Option<RayIntersection> {
-        match &self.shape {
-            ParryShape::Cuboid(s) => s.cast_ray_and_get_normal(&self.iso, ray, max_toi, true),
-            ParryShape::Cylinder(s) => s.cast_ray_and_get_normal(&self.iso, ray, max_toi, true),
-            ParryShape::Ball(s) => s.cast_ray_and_get_normal(&self.iso, ray, max_toi, true),
-            ParryShape::Capsule(s) => s.cast_ray_and_get_normal(&self.iso, ray, max_toi, true),
-            ParryShape::Cone(s) => s.cast_ray_and_get_normal(&self.iso, ray, max_toi, true),
+    fn new(object_id: u32, iso: Iso3, shape: ParryShape, material: Material, light: &Vec3) -> Self {
+        let rot = iso.rotation.to_rotation_matrix().into_inner();
+        let inv_rot = rot.transpose();
+        Self {
+            object_id,
+            rot,
+            inv_rot,
+            t: iso.translation.vector,
+            light_local: inv_rot * light,
+            shape,
+            material,
         }
+    }
+
+    /// The ray in the shape frame.
+    #[inline]
+    fn ray_in_shape(&self, ray: &Ray) -> Ray {
+        Ray::new(
+            Point3::from(self.inv_rot * (ray.origin.coords - self.t)),
+            self.inv_rot * ray.dir,
+        )
+    }
+
+    /// parry3d's `cast_local_ray_and_get_normal` on a ray already in the shape frame (the
+    /// normal comes back in that frame too).
+    #[inline]
+    fn cast_local(&self, local: &Ray, max_toi: Real) -> Option<RayIntersection> {
+        match &self.shape {
+            ParryShape::Cuboid(s) => s.cast_local_ray_and_get_normal(local, max_toi, true),
+            ParryShape::Cylinder(s) => s.cast_local_ray_and_get_normal(local, max_toi, true),
+            ParryShape::Ball(s) => s.cast_local_ray_and_get_normal(local, max_toi, true),
+            ParryShape::Capsule(s) => s.cast_local_ray_and_get_normal(local, max_toi, true),
+            ParryShape::Cone(s) => s.cast_local_ray_and_get_normal(local, max_toi, true),
+        }
+    }
+
+    /// A map-frame cast with the normal in the map frame.
+    fn cast(&self, ray: &Ray, max_toi: Real) -> Option<RayIntersection> {
+        let mut hit = self.cast_local(&self.ray_in_shape(ray), max_toi)?;
+        hit.normal = self.rot * hit.normal;
+        Some(hit)
     }
 }
 
@@ -150,13 +187,14 @@ pub struct Renderer {
     prims: Vec<Prim>,
     aabbs: Vec<Aabb>,
     bvh: Bvh,
-    light: Vec3,
 }
 
 impl Renderer {
     /// Builds the BVH over every part of every object.
     pub fn new(scene: &Scene) -> Result<Self, SimError> {
+        let light = Vec3::new(0.35, 0.25, 0.9).normalize();
         let mut prims = Vec::new();
+        let mut leaves = Vec::new();
         for o in &scene.objects {
             for (map_from_part, part) in o.part_poses() {
                 if !part.shape.is_valid() {
@@ -165,27 +203,20 @@ impl Renderer {
                         reason: "shape with a non-positive or non-finite size".to_string(),
                     });
                 }
-                prims.push(Prim {
-                    object_id: o.id,
-                    iso: map_from_part * part.shape.parry_from_part(),
-                    shape: part.shape.to_parry(),
-                    material: part.material,
-                });
+                let iso = map_from_part * part.shape.parry_from_part();
+                let shape = part.shape.to_parry();
+                leaves.push(shape.as_dyn().compute_aabb(&iso));
+                prims.push(Prim::new(o.id, iso, shape, part.material, &light));
             }
         }
         if prims.is_empty() {
             return Err(SimError::EmptyScene);
         }
-        let leaves: Vec<Aabb> = prims
-            .iter()
-            .map(|p| p.shape.as_dyn().compute_aabb(&p.iso))
-            .collect();
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
         Ok(Self {
             prims,
             aabbs: leaves,
             bvh,
-            light: Vec3::new(0.35, 0.25, 0.9).normalize(),
         })
     }
 
@@ -222,11 +253,11 @@ impl Renderer {
         }
     }
 
-    /// Colour of a hit: the part's texture at the hit point (coordinates on the face the normal
-    /// points out of), lit by a fixed sky light so a surface looks the same from every view.
-    fn shade(&self, prim: &Prim, p_map: &Point3, n_map: &Vec3) -> [u8; 3] {
-        let p = prim.iso.inverse_transform_point(p_map);
-        let n = prim.iso.inverse_transform_vector(n_map);
+    /// Colour of a hit at `p` with normal `n`, both in the shape frame: the part's texture
+    /// at the hit point (coordinates on the face the normal points out of), lit by a fixed
+    /// sky light so a surface looks the same from every view.
+    #[inline]
+    fn shade(prim: &Prim, p: &Point3, n: &Vec3) -> [u8; 3] {
         let (ax, ay, az) = (n.x.abs(), n.y.abs(), n.z.abs());
         let (s, t) = if ax >= ay && ax >= az {
             (p.y, p.z)
@@ -236,7 +267,7 @@ impl Renderer {
             (p.x, p.y)
         };
         let c = prim.material.color_at(s, t);
-        let light = 0.62 + 0.38 * n_map.dot(&self.light).max(0.0);
+        let light = 0.62 + 0.38 * n.dot(&prim.light_local).max(0.0);
         [
             (c[0] * light).clamp(0.0, 255.0) as u8,
             (c[1] * light).clamp(0.0, 255.0) as u8,
@@ -283,12 +314,16 @@ impl Renderer {
                         n.dot(&(pv - origin.coords)) < 0.0
                     })
                 };
-                for leaf in self.bvh.leaves(|node| node.mins().x <= node.maxs().x && !outside(&node.mins(), &node.maxs())) {
+                for leaf in self.bvh.leaves(|node| {
+                    node.mins().x <= node.maxs().x && !outside(&node.mins(), &node.maxs())
+                }) {
                     let a = &self.aabbs[leaf as usize];
                     let nearest = origin.coords.sup(&a.mins.coords).inf(&a.maxs.coords);
-                    out.tile_items.push(((nearest - origin.coords).norm(), leaf));
+                    out.tile_items
+                        .push(((nearest - origin.coords).norm(), leaf));
                 }
-                out.tile_items[start..].sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+                out.tile_items[start..]
+                    .sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
                 out.tile_offsets.push(out.tile_items.len());
             }
         }
@@ -309,6 +344,8 @@ impl Renderer {
         let rot = map_from_camera.rotation.to_rotation_matrix();
         let tiles_x = cam.width.div_ceil(TILE) as usize;
         let w = cam.width as usize;
+        // The tile's boxes a ray enters, nearest entry first (reused for every pixel).
+        let mut entered = [(0.0 as Real, 0u32); MAX_ENTERED];
         for (i, ray_cam) in out.rays_cam.iter().enumerate() {
             let (u, v) = (i % w, i / w);
             let tile = (v / TILE as usize) * tiles_x + u / TILE as usize;
@@ -316,9 +353,6 @@ impl Renderer {
             let dir = rot * ray_cam;
             let ray = Ray::new(origin, dir);
             let slab = SlabRay::new(&ray);
-            // The tile's boxes this ray enters, nearest entry first; cast until the next box
-            // starts beyond the nearest hit (usually one cast per pixel).
-            let mut entered = [(0.0 as Real, 0u32); MAX_ENTERED];
             let mut n = 0;
             let mut overflow = false;
             for &(near, leaf) in items {
@@ -340,30 +374,43 @@ impl Renderer {
                     n += 1;
                 }
             }
+            // Cast until the next box starts beyond the nearest hit (usually one cast).
             let mut best = MAX_RANGE_M;
-            let mut found: Option<(usize, RayIntersection)> = None;
+            let mut found: Option<(usize, RayIntersection, Ray)> = None;
             if overflow {
-                found = self.cast_prim(&ray, MAX_RANGE_M);
+                found = self.cast_prim(&ray, MAX_RANGE_M).map(|(pi, hit)| {
+                    let local = self.prims[pi].ray_in_shape(&ray);
+                    let local_hit = self.prims[pi]
+                        .cast_local(&local, MAX_RANGE_M)
+                        .unwrap_or(hit);
+                    (pi, local_hit, local)
+                });
             } else {
                 for &(t, leaf) in &entered[..n] {
                     if t >= best {
                         break;
                     }
-                    if let Some(hit) = self.prims[leaf as usize].cast(&ray, best) {
+                    let prim = &self.prims[leaf as usize];
+                    let local = prim.ray_in_shape(&ray);
+                    if let Some(hit) = prim.cast_local(&local, best) {
                         best = hit.time_of_impact;
-                        found = Some((leaf as usize, hit));
+                        found = Some((leaf as usize, hit, local));
                     }
                 }
             }
             match found {
-                Some((pi, hit)) => {
+                Some((pi, hit, local)) => {
                     let prim = &self.prims[pi];
                     out.ids[i] = prim.object_id;
                     out.depth.data[i] = hit.time_of_impact * ray_cam.z;
                     if mode == RenderMode::Full {
-                        let h = self.hit_of(pi, &hit, &dir);
-                        let p = origin + dir * hit.time_of_impact;
-                        let rgb = self.shade(prim, &p, &h.normal);
+                        let p = local.origin + local.dir * hit.time_of_impact;
+                        let nl = if hit.normal.dot(&local.dir) > 0.0 {
+                            -hit.normal
+                        } else {
+                            hit.normal
+                        };
+                        let rgb = Self::shade(prim, &p, &nl);
                         out.rgb.data[3 * i..3 * i + 3].copy_from_slice(&rgb);
                     }
                 }

@@ -52,7 +52,10 @@ pub(crate) mod pose_serde {
         } else {
             UnitQuat::from_quaternion(q / norm)
         };
-        Ok(Iso3::from_parts(Translation3::new(p.t[0], p.t[1], p.t[2]), rot))
+        Ok(Iso3::from_parts(
+            Translation3::new(p.t[0], p.t[1], p.t[2]),
+            rot,
+        ))
     }
 }
 
@@ -98,7 +101,10 @@ pub struct Part {
 #[serde(rename_all = "snake_case", tag = "type")]
 pub enum FrontKind {
     /// A door turning about the vertical axis through `hinge` (object-frame x, y).
-    Door { hinge: [Real; 2], open_angle_rad: Real },
+    Door {
+        hinge: [Real; 2],
+        open_angle_rad: Real,
+    },
     /// A drawer sliding out along the object's +y by `travel_m`.
     Drawer { travel_m: Real },
 }
@@ -297,7 +303,8 @@ impl Scene {
 
     /// Parses and checks a scene: version, unique sorted ids, existing parents, valid shapes.
     pub fn from_json(text: &str) -> Result<Scene, SimError> {
-        let scene: Scene = serde_json::from_str(text).map_err(|source| SimError::Json { source })?;
+        let scene: Scene =
+            serde_json::from_str(text).map_err(|source| SimError::Json { source })?;
         scene.check_structure()?;
         Ok(scene)
     }

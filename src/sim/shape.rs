@@ -179,7 +179,8 @@ impl Material {
                 0.85 * c + 0.15 * value_noise(x * 2.0, y * 2.0, salt)
             }
             Pattern::Noise => {
-                let n = 0.65 * value_noise(x, y, salt) + 0.35 * value_noise(x * 2.7, y * 2.7, salt ^ 0x9e37);
+                let n = 0.65 * value_noise(x, y, salt)
+                    + 0.35 * value_noise(x * 2.7, y * 2.7, salt ^ 0x9e37);
                 ((n - 0.5) * 2.2 + 0.5).clamp(0.0, 1.0)
             }
             Pattern::Wood => {
@@ -302,7 +303,9 @@ mod tests {
             salt: 7,
         };
         assert_eq!(m.color_at(0.123, -0.77), m.color_at(0.123, -0.77));
-        let samples: Vec<Real> = (0..50).map(|i| m.color_at(i as Real * 0.013, 0.2)[0]).collect();
+        let samples: Vec<Real> = (0..50)
+            .map(|i| m.color_at(i as Real * 0.013, 0.2)[0])
+            .collect();
         let (lo, hi) = samples
             .iter()
             .fold((Real::MAX, Real::MIN), |(a, b), &v| (a.min(v), b.max(v)));

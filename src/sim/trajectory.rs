@@ -155,7 +155,11 @@ pub fn wrist_views(room: &Room, target: &Point3, distance: Real) -> Vec<Iso3> {
         let yaw = delta.y.atan2(delta.x);
         let look_pitch = (-delta.z).atan2(horizontal);
         for offset in [-0.12, 0.0, 0.12] {
-            poses.push(camera_link_pose(p, yaw, (look_pitch + offset).clamp(-1.4, 1.4)));
+            poses.push(camera_link_pose(
+                p,
+                yaw,
+                (look_pitch + offset).clamp(-1.4, 1.4),
+            ));
         }
     }
     poses
@@ -202,7 +206,10 @@ mod tests {
             assert!(t.y.abs() <= r.size_y / 2.0 - inset + 1e-3, "{t:?}");
             assert!((1.0..=1.5).contains(&t.z));
             let fwd = p.rotation * Vec3::x();
-            assert!(fwd.z < -0.2 && fwd.z > -0.55, "looks slightly down: {fwd:?}");
+            assert!(
+                fwd.z < -0.2 && fwd.z > -0.55,
+                "looks slightly down: {fwd:?}"
+            );
             // Outward: the view points away from the room centre (within the sway).
             let out = Vec3::new(t.x, t.y, 0.0);
             if out.norm() > 0.3 {
@@ -225,7 +232,10 @@ mod tests {
         for v in &views {
             let p_cam = (v * optical).inverse_transform_point(&target);
             let uv = cam.project(&p_cam).expect("in front");
-            assert!(uv.x > 100.0 && uv.x < 540.0 && uv.y > 60.0 && uv.y < 420.0, "{uv:?}");
+            assert!(
+                uv.x > 100.0 && uv.x < 540.0 && uv.y > 60.0 && uv.y < 420.0,
+                "{uv:?}"
+            );
             let dist = (v.translation.vector - target.coords).norm();
             assert!((0.9..=1.6).contains(&dist), "distance {dist}");
             let t = v.translation.vector;
