@@ -11,3 +11,4 @@ pub mod geometry;
 pub mod memory;
 pub mod msg;
 pub mod perception;
+pub mod sim;

@@ -3,7 +3,14 @@
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
+use dovsg::bag::Compression;
 use dovsg::config::Config;
+use dovsg::executive::ExecError;
+use dovsg::executive::map_build::BuildOptions;
+use dovsg::executive::synth::SynthOptions;
+use dovsg::memory::graph_json::{GraphDiff, SceneGraphJson};
+use dovsg::memory::store::Store;
+use dovsg::sim::NoiseSelection;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -32,6 +39,76 @@ enum Command {
     /// Inspect ROS 2 MCAP bags.
     #[command(subcommand)]
     Bag(BagCommand),
+    /// Write a synthetic home: scan bag, change-level observation bags and ground truth.
+    Synth(SynthArgs),
+    /// Build or update the object memory.
+    #[command(subcommand)]
+    Map(MapCommand),
+    /// Print the scene graph of a memory (a version, or the difference between two).
+    Graph(GraphArgs),
+}
+
+#[derive(Args, Debug)]
+struct SynthArgs {
+    /// Seed of the home (the same seed gives byte-identical output).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Scan frames (default: config `sim.scan_frames`).
+    #[arg(long)]
+    frames: Option<u32>,
+    /// Noise kinds: none, all, or a list of depth,labels,pose.
+    #[arg(long, default_value = "none")]
+    noise: String,
+    /// Chunk compression of the bags: zstd, lz4 or none.
+    #[arg(long, default_value = "zstd")]
+    compression: String,
+    /// No progress bars.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Subcommand, Debug)]
+enum MapCommand {
+    /// Build the memory of a home from a scan bag.
+    Build(MapBuildArgs),
+}
+
+#[derive(Args, Debug)]
+struct MapBuildArgs {
+    /// The scan bag (.mcap).
+    #[arg(long)]
+    bag: PathBuf,
+    /// The memory folder (created; must not hold a map yet).
+    #[arg(long)]
+    memory: PathBuf,
+    /// Exact class-name text features instead of the text model.
+    #[arg(long)]
+    offline: bool,
+    /// No progress bars.
+    #[arg(long)]
+    quiet: bool,
+    /// Print the summary as one JSON document.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct GraphArgs {
+    /// The memory folder.
+    #[arg(long)]
+    memory: PathBuf,
+    /// The version to show (default: the current one).
+    #[arg(long)]
+    version: Option<u32>,
+    /// Show the difference from this version to --version (or the current one).
+    #[arg(long)]
+    diff: Option<u32>,
+    /// Print JSON (the scene-graph document of DESIGN §4, or the diff).
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -134,8 +211,191 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let config = load_config(&cli.config)?;
             bag_frames(&args, &config)
         }
+        Command::Synth(args) => {
+            let config = load_config(&cli.config)?;
+            synth(&args, &config)
+        }
+        Command::Map(MapCommand::Build(args)) => {
+            let config = load_config(&cli.config)?;
+            map_build(&args, &config)
+        }
+        Command::Graph(args) => graph(&args),
     }
 }
+
+/// Maps an executive error to the exit code its cause calls for.
+fn exec_failure(e: ExecError, context: String) -> Failure {
+    let bad_input = e.is_bad_input();
+    let e = anyhow::Error::new(e).context(context);
+    if bad_input {
+        Failure::Input(e)
+    } else {
+        Failure::Runtime(e)
+    }
+}
+
+fn print_json<T: serde::Serialize>(value: &T) -> Result<(), Failure> {
+    println!(
+        "{}",
+        serde_json::to_string_pretty(value).context("JSON output")?
+    );
+    Ok(())
+}
+
+fn synth(args: &SynthArgs, config: &Config) -> Result<(), Failure> {
+    let noise = NoiseSelection::parse(&args.noise)
+        .with_context(|| format!("--noise {}", args.noise))
+        .map_err(Failure::input)?;
+    let compression = match args.compression.as_str() {
+        "zstd" => Compression::Zstd,
+        "lz4" => Compression::Lz4,
+        "none" => Compression::None,
+        other => {
+            return Err(Failure::input(anyhow::anyhow!(
+                "--compression {other}: expected zstd, lz4 or none"
+            )));
+        }
+    };
+    let opts = SynthOptions {
+        seed: args.seed,
+        out: args.out.clone(),
+        frames: args.frames,
+        noise,
+        compression,
+        quiet: args.quiet,
+    };
+    let report = dovsg::executive::synth::synth(config, &opts)
+        .map_err(|e| exec_failure(e, format!("synth into {}", args.out.display())))?;
+    print_json(&report)
+}
+
+fn map_build(args: &MapBuildArgs, config: &Config) -> Result<(), Failure> {
+    let opts = BuildOptions {
+        bag: args.bag.clone(),
+        memory: args.memory.clone(),
+        offline: args.offline,
+        quiet: args.quiet,
+    };
+    let report = dovsg::executive::map_build::build_map(config, &opts)
+        .map_err(|e| exec_failure(e, format!("map build from {}", args.bag.display())))?;
+    if args.json {
+        return print_json(&report);
+    }
+    println!("memory {} version {}", report.memory, report.version);
+    println!(
+        "frames: {} synchronised, {} keyframes, {} skipped {}",
+        report.sync.frames,
+        report.keyframes,
+        report.sync.skipped.total(),
+        serde_json::to_string(&report.sync.skipped).unwrap_or_default()
+    );
+    println!(
+        "detections: {} in, {} kept by the 2D filters, {} became 3D candidates; dropped: {}",
+        report.filters.input,
+        report.filters.kept,
+        report.mapping.detections.kept,
+        serde_json::to_string(&serde_json::json!({
+            "filters": &report.filters, "labels": &report.labels, "mapping": &report.mapping.detections
+        }))
+        .unwrap_or_default()
+    );
+    match &report.floor {
+        Some(f) => println!(
+            "floor: {:?}, tilt {:.2} deg, height {:.3} m, {} inliers of {}",
+            f.source, f.tilt_deg, f.height_m, f.inliers, f.points
+        ),
+        None => println!("floor: not found, poses used as they are"),
+    }
+    println!(
+        "objects: {}, voxels: {}, edges: {}, text features: {}",
+        report.objects, report.voxels, report.edges, report.text_features
+    );
+    for (stage, t) in &report.stage_seconds.0 {
+        println!("  {stage:>16}: {t:.2} s");
+    }
+    if let Some(mb) = report.peak_memory_mb {
+        println!("peak memory: {mb:.0} MB");
+    }
+    println!(
+        "store: {:.1} MB, keyframes: {:.1} MB",
+        report.store_bytes as f64 / 1e6,
+        report.keyframes_bytes as f64 / 1e6
+    );
+    Ok(())
+}
+
+fn graph(args: &GraphArgs) -> Result<(), Failure> {
+    let ctx = || format!("memory {}", args.memory.display());
+    let store = Store::open(&args.memory)
+        .with_context(ctx)
+        .map_err(Failure::input)?;
+    let doc = |v: Option<u32>| -> Result<SceneGraphJson, Failure> {
+        let version = match v {
+            Some(v) => v,
+            None => store
+                .head()
+                .with_context(ctx)
+                .map_err(Failure::input)?
+                .ok_or_else(|| Failure::input(anyhow::anyhow!("{}: no map yet", ctx())))?,
+        };
+        let (map, graph) = store.load(Some(version)).with_context(ctx).map_err(Failure::input)?;
+        let stamp = store
+            .versions()
+            .with_context(ctx)
+            .map_err(Failure::input)?
+            .iter()
+            .find(|i| i.version == version)
+            .map(|i| i.stamp_ns)
+            .unwrap_or(0);
+        Ok(SceneGraphJson::new(version, stamp, &map, &graph))
+    };
+    let after = doc(args.version)?;
+    match args.diff {
+        Some(from) => {
+            let before = doc(Some(from))?;
+            let diff = GraphDiff::between(&before, &after, MOVED_THRESHOLD_M);
+            if args.json {
+                print_json(&diff)
+            } else {
+                print!("{}", diff.to_text());
+                Ok(())
+            }
+        }
+        None if args.json => {
+            println!("{}", after.to_json_pretty());
+            Ok(())
+        }
+        None => {
+            println!("version {} ({} objects, {} edges)", after.version, after.objects.len(), after.edges.len());
+            let class_of = |id: u32| {
+                after
+                    .objects
+                    .iter()
+                    .find(|o| o.id == id)
+                    .map(|o| o.class.as_str())
+                    .unwrap_or("?")
+            };
+            for o in &after.objects {
+                let edge = after.edges.iter().find(|e| e.child == o.id);
+                let rel = match edge {
+                    None => "(no relation)".to_string(),
+                    Some(e) => match e.parent {
+                        None => format!("{:?} the floor", e.relation).to_lowercase(),
+                        Some(p) => format!("{} {} #{p}", format!("{:?}", e.relation).to_lowercase(), class_of(p)),
+                    },
+                };
+                println!(
+                    "  #{:<4} {:<10} at ({:6.2}, {:6.2}, {:5.2})  {} voxels  {}",
+                    o.id, o.class, o.centroid[0], o.centroid[1], o.centroid[2], o.n_voxels, rel
+                );
+            }
+            Ok(())
+        }
+    }
+}
+
+/// An object counts as moved in a diff when its centroid shifts more than this (metres).
+const MOVED_THRESHOLD_M: f32 = 0.05;
 
 fn bag_context(file: &std::path::Path) -> String {
     format!("bag {}", file.display())

@@ -4,6 +4,7 @@
 
 pub mod keyframes;
 pub mod map_build;
+pub mod synth;
 
 use crate::bag::BagError;
 use crate::geometry::GeometryError;
@@ -25,6 +26,8 @@ pub enum ExecError {
     Mapping(#[from] MappingError),
     #[error(transparent)]
     Geometry(#[from] GeometryError),
+    #[error(transparent)]
+    Sim(#[from] crate::sim::SimError),
     #[error("{bag}: nothing to build: {reason}")]
     NothingToBuild { bag: PathBuf, reason: String },
     #[error("cannot write {path}: {source}")]
@@ -44,7 +47,7 @@ impl ExecError {
                 !matches!(e, StoreError::Sqlite { .. } | StoreError::Folder { .. })
             }
             ExecError::Perception(_) => true,
-            ExecError::Mapping(_) | ExecError::Geometry(_) | ExecError::Write { .. } => false,
+            ExecError::Mapping(_) | ExecError::Geometry(_) | ExecError::Sim(_) | ExecError::Write { .. } => false,
         }
     }
 }
