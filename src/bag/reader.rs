@@ -90,7 +90,7 @@ impl std::ops::Deref for Storage {
 #[derive(Debug)]
 pub struct BagReader {
     path: PathBuf,
-    map: Storage,
+    map: Arc<Storage>,
     profile: String,
     library: String,
     channels: BTreeMap<u16, ChannelInfo>,
@@ -150,7 +150,7 @@ impl BagReader {
         }
         let mut reader = Self {
             path: path.to_path_buf(),
-            map,
+            map: Arc::new(map),
             profile: String::new(),
             library: String::new(),
             channels: BTreeMap::new(),
@@ -262,6 +262,7 @@ impl BagReader {
             active: Vec::new(),
             decompressor: Decompressor::new(),
             spare: Vec::new(),
+            prefetch: Prefetch::start(self),
             load_order: 0,
         })
     }
@@ -639,6 +640,72 @@ impl RawMessage<'_> {
     }
 }
 
+/// Decompresses the compressed chunks of a bag on a second thread, in entry order, a couple
+/// of chunks ahead of the reader (zstd is the cost of reading; two cores halve it).
+struct Prefetch {
+    chunks: std::sync::mpsc::Receiver<Result<Vec<u8>, ChunkFault>>,
+    spares: std::sync::mpsc::SyncSender<Vec<u8>>,
+}
+
+/// The compressed chunk record at `offset`, as the reader sees it (None: not one).
+fn compressed_chunk(map: &[u8], offset: usize) -> Option<ChunkHead<'_>> {
+    match records::next_record(map, offset) {
+        Next::Record(rec) if rec.opcode == OP_CHUNK => {
+            records::parse_chunk(rec.body).filter(|h| !h.compression.is_empty())
+        }
+        _ => None,
+    }
+}
+
+impl Prefetch {
+    /// A worker for readers with several compressed chunks on a machine with two or more
+    /// cores; `None` otherwise (the reader then decompresses inline).
+    fn start(reader: &BagReader) -> Option<Self> {
+        let offsets: Vec<usize> = reader
+            .entries
+            .iter()
+            .filter_map(|e| match e.source {
+                Source::Chunk { offset } => Some(offset),
+                _ => None,
+            })
+            .filter(|o| compressed_chunk(&reader.map, *o).is_some())
+            .collect();
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if offsets.len() < 2 || cores < 2 {
+            return None;
+        }
+        let (tx, chunks) = std::sync::mpsc::sync_channel(2);
+        let (spares, spare_rx) = std::sync::mpsc::sync_channel::<Vec<u8>>(4);
+        let map = reader.map.clone();
+        std::thread::Builder::new()
+            .name("bag-decompress".into())
+            .spawn(move || {
+                let mut dec = Decompressor::new();
+                for offset in offsets {
+                    let mut buf = spare_rx.try_recv().unwrap_or_default();
+                    let result = match compressed_chunk(&map, offset) {
+                        Some(head) => dec.decompress(&head, &mut buf).map(|()| buf),
+                        None => Err(ChunkFault::Parse),
+                    };
+                    // The reader went away: stop.
+                    if tx.send(result).is_err() {
+                        return;
+                    }
+                }
+            })
+            .ok()?;
+        Some(Self { chunks, spares })
+    }
+
+    /// The next compressed chunk, decompressed; hands back a used buffer for reuse.
+    fn next(&self, spare: Vec<u8>) -> Result<Vec<u8>, ChunkFault> {
+        if spare.capacity() > 0 {
+            let _ = self.spares.try_send(spare);
+        }
+        self.chunks.recv().unwrap_or(Err(ChunkFault::Decompress))
+    }
+}
+
 /// Messages in log-time order: chunks are loaded lazily, merged by time with every chunk
 /// that starts before the next message (chunks may overlap in time).
 pub struct MessageIter<'a> {
@@ -648,6 +715,7 @@ pub struct MessageIter<'a> {
     active: Vec<Loaded<'a>>,
     decompressor: Decompressor,
     spare: Vec<u8>,
+    prefetch: Option<Prefetch>,
     load_order: usize,
 }
 
@@ -687,10 +755,15 @@ impl<'a> MessageIter<'a> {
                     let msgs = self.index(head.data);
                     (Data::Mapped(head.data), msgs)
                 } else {
-                    let mut buf = std::mem::take(&mut self.spare);
-                    self.decompressor
-                        .decompress(&head, &mut buf)
-                        .map_err(fault)?;
+                    let spare = std::mem::take(&mut self.spare);
+                    let buf = match &self.prefetch {
+                        Some(p) => p.next(spare),
+                        None => {
+                            let mut buf = spare;
+                            self.decompressor.decompress(&head, &mut buf).map(|()| buf)
+                        }
+                    };
+                    let buf = buf.map_err(fault)?;
                     let msgs = self.index(&buf);
                     (Data::Owned(Arc::new(buf)), msgs)
                 }
