@@ -363,3 +363,25 @@ fn image_with_wrong_data_length_and_nan_transforms_are_counted()
     }));
     Ok(())
 }
+
+/// Inputs the fuzzer found (tests/fuzz/regressions/): each opens or fails cleanly.
+#[test]
+fn fuzz_regressions_do_not_panic() -> Result<(), Box<dyn std::error::Error>> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz/regressions");
+    let mut n = 0;
+    for e in std::fs::read_dir(dir)? {
+        let data = std::fs::read(e?.path())?;
+        if let Ok(r) = BagReader::from_bytes("regression.mcap", data) {
+            // Statistics claiming 2^64 messages must not overflow the total.
+            let info = r.info();
+            assert!(info.message_count >= info.topics.iter().map(|t| t.count).max().unwrap_or(0));
+            let _ = info.to_string();
+            for m in r.messages(&[])?.take(1000) {
+                let _ = m;
+            }
+        }
+        n += 1;
+    }
+    assert!(n >= 1);
+    Ok(())
+}

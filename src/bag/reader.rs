@@ -206,7 +206,10 @@ impl BagReader {
             })
             .collect();
         topics.sort_by(|a, b| (&a.topic, &a.type_name).cmp(&(&b.topic, &b.type_name)));
-        let message_count = topics.iter().map(|t| t.count).sum();
+        let message_count = topics
+            .iter()
+            .map(|t| t.count)
+            .fold(0u64, u64::saturating_add);
         BagInfo {
             path: self.path.display().to_string(),
             size_bytes: self.map.len() as u64,
@@ -467,7 +470,7 @@ impl BagReader {
         }
         self.recovery = Some(Recovery {
             reason: why.to_string(),
-            messages_recovered: self.counts.values().sum(),
+            messages_recovered: self.counts.values().fold(0, |a, b| a.saturating_add(*b)),
             salvaged_from_cut_chunk: scan.salvaged_messages,
             stopped_at_byte: stopped_at,
             stop_reason: stop_reason.to_string(),
@@ -511,7 +514,7 @@ struct Scan {
 
 impl Scan {
     fn total(&self) -> u64 {
-        self.counts.values().sum()
+        self.counts.values().fold(0, |a, b| a.saturating_add(*b))
     }
 
     fn count(&mut self, m: &MsgRef) {
