@@ -46,6 +46,42 @@ enum Command {
     Map(MapCommand),
     /// Print the scene graph of a memory (a version, or the difference between two).
     Graph(GraphArgs),
+    /// Synthesise homes, build and update their memory, and score it against ground truth.
+    Eval(EvalArgs),
+}
+
+#[derive(Args, Debug)]
+struct EvalArgs {
+    /// Seeds: a range `1..20` (inclusive) or a list `1,4,7`.
+    #[arg(long, default_value = "1..5")]
+    seeds: String,
+    /// Noise kinds: none, all, or a list of depth,labels,pose.
+    #[arg(long, default_value = "none")]
+    noise: String,
+    /// Scratch folder for the bags and memories.
+    #[arg(long, default_value = "eval-work")]
+    work: PathBuf,
+    /// Scan frames per home (default: config `sim.scan_frames`).
+    #[arg(long)]
+    frames: Option<u32>,
+    /// Exact class-name text features instead of the text model.
+    #[arg(long)]
+    offline: bool,
+    /// No progress bars.
+    #[arg(long)]
+    quiet: bool,
+    /// Also write the report as JSON to this file.
+    #[arg(long)]
+    json_out: Option<PathBuf>,
+}
+
+/// Parses `1..20` (inclusive) or `1,4,7`.
+fn parse_seeds(spec: &str) -> Option<Vec<u64>> {
+    if let Some((a, b)) = spec.split_once("..") {
+        let (a, b): (u64, u64) = (a.trim().parse().ok()?, b.trim().parse().ok()?);
+        return (a <= b).then(|| (a..=b).collect());
+    }
+    spec.split(',').map(|s| s.trim().parse().ok()).collect()
 }
 
 #[derive(Args, Debug)]
@@ -220,7 +256,46 @@ fn run(cli: Cli) -> Result<(), Failure> {
             map_build(&args, &config)
         }
         Command::Graph(args) => graph(&args),
+        Command::Eval(args) => {
+            let config = load_config(&cli.config)?;
+            eval(&args, &config)
+        }
     }
+}
+
+fn eval(args: &EvalArgs, config: &Config) -> Result<(), Failure> {
+    let seeds = parse_seeds(&args.seeds)
+        .filter(|s| !s.is_empty())
+        .ok_or_else(|| Failure::input(anyhow::anyhow!("--seeds {}: expected A..B or a list A,B,C", args.seeds)))?;
+    let noise = NoiseSelection::parse(&args.noise)
+        .with_context(|| format!("--noise {}", args.noise))
+        .map_err(Failure::input)?;
+    let opts = dovsg::executive::eval::EvalOptions {
+        seeds,
+        noise,
+        work: args.work.clone(),
+        frames: args.frames,
+        offline: args.offline,
+        quiet: args.quiet,
+    };
+    let report = dovsg::executive::eval::evaluate(config, &opts)
+        .map_err(|e| exec_failure(e, "eval".to_string()))?;
+    if let Some(path) = &args.json_out {
+        std::fs::write(path, serde_json::to_string_pretty(&report).context("JSON output")?)
+            .with_context(|| format!("write {}", path.display()))?;
+    }
+    println!("noise: {}", report.noise);
+    println!("{:>5} {:>8} {:>8} {:>6} {:>6} {:>9} {:>6} {:>6}  missed / extra", "seed", "recall", "prec", "dups", "objs", "err_cm", "SGA", "edgeR");
+    for s in &report.seeds {
+        let o = &s.scan.objects;
+        println!(
+            "{:>5} {:>8.3} {:>8.3} {:>6} {:>6} {:>9.1} {:>6} {:>6.3}  {:?} / {:?}",
+            s.seed, o.recall, o.precision, o.duplicates, o.mapped, o.mean_centroid_error_m * 100.0,
+            s.scan.graph.sga, s.scan.graph.edge_recall, o.missed_classes, o.false_positive_classes
+        );
+    }
+    println!("mean recall {:.3}, mean precision {:.3}, duplicates {}", report.mean_scan_recall, report.mean_scan_precision, report.total_duplicates);
+    Ok(())
 }
 
 /// Maps an executive error to the exit code its cause calls for.

@@ -3,6 +3,7 @@
 //! report per job. It owns the wall clock (stage timings); the cores never read it.
 
 pub mod keyframes;
+pub mod eval;
 pub mod map_build;
 pub mod synth;
 

@@ -17,6 +17,7 @@ pub mod png_out;
 pub mod record;
 pub mod render;
 pub mod scene;
+pub mod score;
 pub mod shape;
 pub mod trajectory;
 

@@ -1,0 +1,195 @@
+//! Scoring a memory against the ground truth of a synthetic home: object precision and
+//! recall (match by class and centroid distance), duplicates, centroid error, and the
+//! scene-graph metrics of the paper (SGA: the graph exactly right; edge precision/recall).
+
+use super::scene::{ObjectKind, Relation as TrueRelation, Scene};
+use crate::geometry::math::Real;
+use crate::memory::graph_json::SceneGraphJson;
+use crate::memory::scene_graph::Relation;
+use serde::Serialize;
+use std::collections::{BTreeMap, BTreeSet};
+
+/// Default match distance between a mapped and a true centroid, metres (issue: 0.15 m).
+pub const MATCH_DISTANCE_M: Real = 0.15;
+
+/// A true object the map is expected to hold: visible, and not structure (floor, walls).
+pub fn expected_objects(scene: &Scene) -> Vec<super::scene::ObjectTruth> {
+    scene
+        .truth()
+        .into_iter()
+        .filter(|t| t.visible && !t.hidden && t.kind != ObjectKind::Structure)
+        .collect()
+}
+
+/// The one-to-one matching of mapped objects to true objects.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Matching {
+    /// map id -> true id.
+    pub map_to_true: BTreeMap<u32, u32>,
+    /// Mapped objects matching no true object although one of their class lies within the
+    /// distance (a second copy of an object already matched).
+    pub duplicates: Vec<u32>,
+    /// Mapped objects matching nothing at all.
+    pub false_positives: Vec<u32>,
+    /// True objects nobody matched.
+    pub missed: Vec<u32>,
+    /// Distance of each matched pair, metres, by map id.
+    pub distances: BTreeMap<u32, Real>,
+}
+
+fn dist(a: &[Real; 3], b: &[Real; 3]) -> Real {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Greedy one-to-one matching by class and centroid distance, nearest pairs first (ties by
+/// ids, so the result is deterministic).
+pub fn match_objects(map: &SceneGraphJson, scene: &Scene, max_distance_m: Real) -> Matching {
+    let truth = expected_objects(scene);
+    let mut pairs: Vec<(Real, u32, u32)> = Vec::new();
+    for m in &map.objects {
+        for t in truth.iter().filter(|t| t.class == m.class) {
+            let d = dist(&m.centroid, &t.centroid);
+            if d <= max_distance_m {
+                pairs.push((d, m.id, t.id));
+            }
+        }
+    }
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    let mut out = Matching::default();
+    let mut used_true = BTreeSet::new();
+    for (d, m, t) in pairs {
+        if out.map_to_true.contains_key(&m) || used_true.contains(&t) {
+            continue;
+        }
+        out.map_to_true.insert(m, t);
+        out.distances.insert(m, d);
+        used_true.insert(t);
+    }
+    for m in &map.objects {
+        if out.map_to_true.contains_key(&m.id) {
+            continue;
+        }
+        let near_same_class = truth
+            .iter()
+            .any(|t| t.class == m.class && dist(&m.centroid, &t.centroid) <= max_distance_m);
+        if near_same_class {
+            out.duplicates.push(m.id);
+        } else {
+            out.false_positives.push(m.id);
+        }
+    }
+    out.missed = truth.iter().map(|t| t.id).filter(|id| !used_true.contains(id)).collect();
+    out
+}
+
+/// Object-level scores of one map.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ObjectScores {
+    pub expected: usize,
+    pub mapped: usize,
+    pub matched: usize,
+    pub recall: Real,
+    pub precision: Real,
+    pub duplicates: usize,
+    pub mean_centroid_error_m: Real,
+    pub max_centroid_error_m: Real,
+    pub missed_classes: Vec<String>,
+    pub false_positive_classes: Vec<String>,
+}
+
+/// Scores a map's objects.
+pub fn score_objects(map: &SceneGraphJson, scene: &Scene, matching: &Matching) -> ObjectScores {
+    let expected = expected_objects(scene);
+    let matched = matching.map_to_true.len();
+    let errors: Vec<Real> = matching.distances.values().copied().collect();
+    let class_of_true: BTreeMap<u32, &str> = expected.iter().map(|t| (t.id, t.class.as_str())).collect();
+    let class_of_map: BTreeMap<u32, &str> = map.objects.iter().map(|o| (o.id, o.class.as_str())).collect();
+    ObjectScores {
+        expected: expected.len(),
+        mapped: map.objects.len(),
+        matched,
+        recall: ratio(matched, expected.len()),
+        precision: ratio(matched, map.objects.len()),
+        duplicates: matching.duplicates.len(),
+        mean_centroid_error_m: if errors.is_empty() { 0.0 } else { errors.iter().sum::<Real>() / errors.len() as Real },
+        max_centroid_error_m: errors.iter().copied().fold(0.0, Real::max),
+        missed_classes: matching.missed.iter().filter_map(|id| class_of_true.get(id).map(|c| c.to_string())).collect(),
+        false_positive_classes: matching
+            .false_positives
+            .iter()
+            .chain(&matching.duplicates)
+            .filter_map(|id| class_of_map.get(id).map(|c| c.to_string()))
+            .collect(),
+    }
+}
+
+/// `a / b`, 1 when both are 0 (nothing expected, nothing found).
+pub fn ratio(a: usize, b: usize) -> Real {
+    if b == 0 { if a == 0 { 1.0 } else { 0.0 } } else { a as Real / b as Real }
+}
+
+/// An edge as (child, parent, relation) in true ids; parent `None` is the floor.
+pub type TrueEdge = (u32, Option<u32>, Relation);
+
+fn relation_of(r: TrueRelation) -> Relation {
+    match r {
+        TrueRelation::On => Relation::On,
+        TrueRelation::Belong => Relation::Belong,
+        TrueRelation::Inside => Relation::Inside,
+    }
+}
+
+/// The true edges among the expected objects (an edge to an unexpected parent is dropped:
+/// the map cannot hold it).
+pub fn true_edges(scene: &Scene) -> BTreeSet<TrueEdge> {
+    let expected = expected_objects(scene);
+    let ids: BTreeSet<u32> = expected.iter().map(|t| t.id).collect();
+    expected
+        .iter()
+        .filter_map(|t| {
+            let rel = relation_of(t.relation?);
+            match t.parent {
+                Some(p) if !ids.contains(&p) => None,
+                p => Some((t.id, p, rel)),
+            }
+        })
+        .collect()
+}
+
+/// The map's edges translated to true ids through the matching; edges touching an
+/// unmatched object stay, with an id no true object has, so they count as wrong.
+pub fn mapped_edges(map: &SceneGraphJson, matching: &Matching) -> BTreeSet<TrueEdge> {
+    let tr = |id: u32| matching.map_to_true.get(&id).copied().unwrap_or(u32::MAX - id);
+    map.edges.iter().map(|e| (tr(e.child), e.parent.map(tr), e.relation)).collect()
+}
+
+/// Scene-graph scores.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct GraphScores {
+    pub true_edges: usize,
+    pub mapped_edges: usize,
+    pub correct_edges: usize,
+    pub edge_precision: Real,
+    pub edge_recall: Real,
+    /// SGA of the paper: 1 only when the mapped graph equals the true graph exactly.
+    pub sga: bool,
+    pub wrong_edges: Vec<TrueEdge>,
+    pub missing_edges: Vec<TrueEdge>,
+}
+
+/// Scores the graph of a map.
+pub fn score_graph(map: &SceneGraphJson, scene: &Scene, matching: &Matching) -> GraphScores {
+    let truth = true_edges(scene);
+    let mapped = mapped_edges(map, matching);
+    let correct = mapped.intersection(&truth).count();
+    GraphScores {
+        true_edges: truth.len(),
+        mapped_edges: mapped.len(),
+        correct_edges: correct,
+        edge_precision: ratio(correct, mapped.len()),
+        edge_recall: ratio(correct, truth.len()),
+        sga: mapped == truth,
+        wrong_edges: mapped.difference(&truth).copied().collect(),
+        missing_edges: truth.difference(&mapped).copied().collect(),
+    }
+}
