@@ -4,5 +4,6 @@
 //! Modules mirror the pipeline of `DESIGN.md`: pure algorithm cores (`geometry`, ...) and
 //! adapters at the edge. Binaries and scripts use this library through `main.rs`.
 
+pub mod bench;
 pub mod config;
 pub mod geometry;

@@ -29,6 +29,9 @@ enum Command {
     /// Check or print configuration.
     #[command(subcommand)]
     Config(ConfigCommand),
+    /// Benchmarks of the geometry kernels.
+    #[command(subcommand)]
+    Bench(BenchCommand),
 }
 
 #[derive(Subcommand, Debug)]
@@ -43,6 +46,43 @@ enum ConfigCommand {
 struct ConfigCheckArgs {
     /// The file to check.
     file: PathBuf,
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchCommand {
+    /// Write the seeded benchmark point sets and their manifest (manifest.json) into a folder.
+    Data(BenchDataArgs),
+    /// Time the geometry kernels on the point sets of a folder (one thread, best of --repeat).
+    Kernels(BenchKernelsArgs),
+}
+
+#[derive(Args, Debug)]
+struct BenchDataArgs {
+    /// Folder to write (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Seed of the synthetic sets.
+    #[arg(long, default_value_t = 2024)]
+    seed: u64,
+}
+
+#[derive(Args, Debug)]
+struct BenchKernelsArgs {
+    /// Folder with manifest.json and the point sets (see `dovsg bench data`).
+    #[arg(long, value_name = "DIR")]
+    data: PathBuf,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Runs per kernel; the fastest is reported.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
+    repeat: u64,
+    /// Only these kernels (repeatable); all by default.
+    #[arg(long, value_name = "NAME", value_parser = ["voxel", "dbscan", "knn", "normals"])]
+    kernel: Vec<String>,
+    /// Also write each kernel's output into this folder (for comparison).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
 }
 
 /// How a command failed, which decides the exit code.
@@ -109,7 +149,52 @@ fn run(cli: Cli) -> Result<(), Failure> {
             print!("{}", config.to_toml());
             Ok(())
         }
+        Command::Bench(BenchCommand::Data(args)) => bench_data(&args),
+        Command::Bench(BenchCommand::Kernels(args)) => bench_kernels(&args),
     }
+}
+
+fn bench_failure(e: dovsg::bench::BenchError) -> Failure {
+    if e.is_input() {
+        Failure::Input(e.into())
+    } else {
+        Failure::Runtime(e.into())
+    }
+}
+
+fn bench_data(args: &BenchDataArgs) -> Result<(), Failure> {
+    dovsg::bench::data::write_data_set(&args.out, args.seed).map_err(bench_failure)?;
+    println!("{}", args.out.join(dovsg::bench::data::MANIFEST).display());
+    Ok(())
+}
+
+fn bench_kernels(args: &BenchKernelsArgs) -> Result<(), Failure> {
+    use dovsg::bench::kernels::{Kernel, run_kernels};
+    let kernels: Vec<Kernel> = if args.kernel.is_empty() {
+        Kernel::ALL.to_vec()
+    } else {
+        // clap restricted the names to the known ones.
+        args.kernel
+            .iter()
+            .filter_map(|n| Kernel::from_name(n))
+            .collect()
+    };
+    let report = run_kernels(
+        &args.data,
+        &kernels,
+        args.repeat as usize,
+        args.out.as_deref(),
+    )
+    .map_err(bench_failure)?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string(&report).context("serialise report")?
+        );
+    } else {
+        print!("{}", report.to_table());
+    }
+    Ok(())
 }
 
 fn load_config(path: &Option<PathBuf>) -> Result<Config, Failure> {

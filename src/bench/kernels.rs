@@ -1,0 +1,271 @@
+//! `dovsg bench kernels`: times the geometry kernels on the point sets of a data folder (one
+//! thread, best of N runs) and optionally writes their outputs so another implementation's
+//! results can be compared with them.
+
+use super::BenchError;
+use super::data::{self, Manifest};
+use crate::geometry::cloud::PointCloud;
+use crate::geometry::dbscan::dbscan;
+use crate::geometry::kdtree::KdTree;
+use crate::geometry::normals::estimate_normals_with_tree;
+use crate::geometry::voxel::voxel_downsample;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Instant;
+
+/// The benchmarked kernels, in the order they run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Kernel {
+    Voxel,
+    Dbscan,
+    Knn,
+    Normals,
+}
+
+impl Kernel {
+    pub const ALL: [Kernel; 4] = [Kernel::Voxel, Kernel::Dbscan, Kernel::Knn, Kernel::Normals];
+
+    /// The name used on the command line and as the JSON key.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Voxel => "voxel",
+            Kernel::Dbscan => "dbscan",
+            Kernel::Knn => "knn",
+            Kernel::Normals => "normals",
+        }
+    }
+
+    /// The kernel of a name; `None` for an unknown name.
+    pub fn from_name(name: &str) -> Option<Kernel> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+}
+
+/// Timing and output summary of one kernel.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct KernelResult {
+    /// Fastest run, seconds.
+    pub seconds: f64,
+    /// Every run, seconds, in order.
+    pub all_seconds: Vec<f64>,
+    /// Output sizes (`n_voxels`, `n_clusters`, `n_noise`, ...).
+    #[serde(flatten)]
+    pub counts: BTreeMap<&'static str, usize>,
+}
+
+/// Results by kernel name.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct KernelsReport {
+    pub repeats: usize,
+    pub threads: usize,
+    #[serde(flatten)]
+    pub kernels: BTreeMap<&'static str, KernelResult>,
+}
+
+impl KernelsReport {
+    /// A plain-text table, one kernel per line.
+    pub fn to_table(&self) -> String {
+        let mut s = format!("{:<8} {:>12}  outputs\n", "kernel", "seconds");
+        for k in Kernel::ALL {
+            if let Some(r) = self.kernels.get(k.name()) {
+                let counts: Vec<String> =
+                    r.counts.iter().map(|(n, v)| format!("{n}={v}")).collect();
+                s.push_str(&format!(
+                    "{:<8} {:>12.6}  {}\n",
+                    k.name(),
+                    r.seconds,
+                    counts.join(" ")
+                ));
+            }
+        }
+        s
+    }
+}
+
+/// Runs `f` `repeats` times; returns every duration and the last output.
+fn time<T>(
+    repeats: usize,
+    mut f: impl FnMut() -> Result<T, BenchError>,
+) -> Result<(Vec<f64>, T), BenchError> {
+    let mut all = Vec::with_capacity(repeats);
+    let mut last = None;
+    for _ in 0..repeats.max(1) {
+        let t = Instant::now();
+        let out = black_box(f()?);
+        all.push(t.elapsed().as_secs_f64());
+        last = Some(out);
+    }
+    // `repeats.max(1)` iterations ran, so `last` is set; the fallback keeps this total.
+    let last = last.ok_or(BenchError::NoRuns)?;
+    Ok((all, last))
+}
+
+fn result(all: Vec<f64>, counts: &[(&'static str, usize)]) -> KernelResult {
+    KernelResult {
+        seconds: all.iter().copied().fold(f64::INFINITY, f64::min),
+        all_seconds: all,
+        counts: counts.iter().copied().collect(),
+    }
+}
+
+/// Times the selected kernels on the sets of `data_dir`, best of `repeats`, writing their
+/// outputs into `out_dir` when given: `voxel_points.f32`, `voxel_colors.f32` (n x 3),
+/// `dbscan_labels.i32`, `knn_indices.u32`, `normals.f32` (n x 3).
+pub fn run_kernels(
+    data_dir: &Path,
+    kernels: &[Kernel],
+    repeats: usize,
+    out_dir: Option<&Path>,
+) -> Result<KernelsReport, BenchError> {
+    let m: Manifest = data::read_manifest(data_dir)?;
+    if let Some(out) = out_dir {
+        std::fs::create_dir_all(out).map_err(|source| BenchError::Io {
+            path: out.to_path_buf(),
+            source,
+        })?;
+    }
+    let mut report = KernelsReport {
+        repeats,
+        threads: 1,
+        kernels: BTreeMap::new(),
+    };
+    let file = |name: &str| data_dir.join(name);
+    for &k in kernels {
+        tracing::info!(kernel = k.name(), "timing");
+        let r = match k {
+            Kernel::Voxel => {
+                let positions = data::read_points(&file(&m.voxel.points), m.voxel.n)?;
+                let colors = data::read_triples(&file(&m.voxel.colors), m.voxel.n)?;
+                let cloud = PointCloud {
+                    positions,
+                    colors,
+                    normals: None,
+                };
+                let s = m.voxel.voxel_size_m;
+                let (all, out) = time(repeats, || Ok(voxel_downsample(&cloud, s)?))?;
+                if let Some(dir) = out_dir {
+                    data::write_points(&dir.join("voxel_points.f32"), &out.positions)?;
+                    data::write_f32(
+                        &dir.join("voxel_colors.f32"),
+                        out.colors.iter().flatten().copied(),
+                    )?;
+                }
+                result(all, &[("n_voxels", out.len())])
+            }
+            Kernel::Dbscan => {
+                let pts = data::read_points(&file(&m.dbscan.points), m.dbscan.n)?;
+                let (eps, min) = (m.dbscan.eps_m, m.dbscan.min_points);
+                let (all, c) = time(repeats, || Ok(dbscan(&pts, eps, min)?))?;
+                if let Some(dir) = out_dir {
+                    data::write_i32(&dir.join("dbscan_labels.i32"), &c.labels)?;
+                }
+                result(
+                    all,
+                    &[("n_clusters", c.n_clusters), ("n_noise", c.n_noise())],
+                )
+            }
+            Kernel::Knn => {
+                let base = data::read_points(&file(&m.knn.base), m.knn.n_base)?;
+                let queries = data::read_points(&file(&m.knn.queries), m.knn.n_queries)?;
+                let (all, idx) = time(repeats, || {
+                    let tree = KdTree::new(&base)?;
+                    Ok(queries
+                        .iter()
+                        // Indices fit in u32 (the tree refuses more points).
+                        .map(|q| tree.nearest(q).map_or(u32::MAX, |n| n.index as u32))
+                        .collect::<Vec<u32>>())
+                })?;
+                if let Some(dir) = out_dir {
+                    data::write_u32(&dir.join("knn_indices.u32"), &idx)?;
+                }
+                result(all, &[("n_queries", idx.len())])
+            }
+            Kernel::Normals => {
+                let pts = data::read_points(&file(&m.normals.points), m.normals.n)?;
+                let (r, nn) = (m.normals.radius_m, m.normals.max_nn);
+                let (all, normals) = time(repeats, || {
+                    let tree = KdTree::new(&pts)?;
+                    Ok(estimate_normals_with_tree(&tree, r, nn)?)
+                })?;
+                if let Some(dir) = out_dir {
+                    data::write_f32(
+                        &dir.join("normals.f32"),
+                        normals.iter().flat_map(|n| [n.x, n.y, n.z]),
+                    )?;
+                }
+                result(all, &[("n_points", normals.len())])
+            }
+        };
+        tracing::info!(kernel = k.name(), seconds = r.seconds, "done");
+        report.kernels.insert(k.name(), r);
+    }
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bench::data::{Sizes, write_data_set_sized};
+
+    #[test]
+    fn small_data_set_round_trip() -> Result<(), BenchError> {
+        let dir = tempfile::tempdir().map_err(|source| BenchError::Io {
+            path: "tempdir".into(),
+            source,
+        })?;
+        let sizes = Sizes {
+            voxel: 20_000,
+            dbscan: 50_000,
+            knn_base: 5_000,
+            knn_queries: 500,
+            normals: 2_000,
+        };
+        let m = write_data_set_sized(dir.path(), 7, &sizes)?;
+        assert_eq!(data::read_manifest(dir.path())?, m);
+        let out = dir.path().join("out");
+        let report = run_kernels(dir.path(), &Kernel::ALL, 1, Some(&out))?;
+        assert_eq!(report.kernels.len(), 4);
+        assert_eq!(report.kernels["dbscan"].counts["n_clusters"], 6);
+        assert_eq!(report.kernels["knn"].counts["n_queries"], 500);
+        let labels =
+            std::fs::read(out.join("dbscan_labels.i32")).map_err(|source| BenchError::Io {
+                path: out.clone(),
+                source,
+            })?;
+        assert_eq!(labels.len(), 50_000 * 4);
+        let n_vox = report.kernels["voxel"].counts["n_voxels"];
+        assert_eq!(
+            data::read_points(&out.join("voxel_points.f32"), n_vox)?.len(),
+            n_vox
+        );
+        // The 1-NN of each query is the brute-force nearest base point.
+        let base = data::read_points(&dir.path().join(&m.knn.base), m.knn.n_base)?;
+        let queries = data::read_points(&dir.path().join(&m.knn.queries), m.knn.n_queries)?;
+        let idx = std::fs::read(out.join("knn_indices.u32")).map_err(|source| BenchError::Io {
+            path: out.clone(),
+            source,
+        })?;
+        for (qi, q) in queries.iter().enumerate().step_by(50) {
+            let got = u32::from_le_bytes([
+                idx[4 * qi],
+                idx[4 * qi + 1],
+                idx[4 * qi + 2],
+                idx[4 * qi + 3],
+            ]);
+            let best = (0..base.len())
+                .min_by(|&a, &b| {
+                    crate::geometry::kdtree::dist_sq_f64(q, &base[a])
+                        .total_cmp(&crate::geometry::kdtree::dist_sq_f64(q, &base[b]))
+                })
+                .expect("non-empty base");
+            assert_eq!(got as usize, best);
+        }
+        assert!(report.to_table().contains("dbscan"));
+        // A missing folder is an I/O error naming the manifest.
+        let e = run_kernels(&dir.path().join("nope"), &Kernel::ALL, 1, None).expect_err("missing");
+        assert!(e.to_string().contains("manifest.json"), "{e}");
+        Ok(())
+    }
+}
