@@ -171,10 +171,11 @@ pub fn run_kernels(
                 let queries = data::read_points(&file(&m.knn.queries), m.knn.n_queries)?;
                 let (all, idx) = time(repeats, || {
                     let tree = KdTree::new(&base)?;
-                    Ok(queries
+                    Ok(tree
+                        .nearest_batch(&queries)
                         .iter()
                         // Indices fit in u32 (the tree refuses more points).
-                        .map(|q| tree.nearest(q).map_or(u32::MAX, |n| n.index as u32))
+                        .map(|n| n.map_or(u32::MAX, |n| n.index as u32))
                         .collect::<Vec<u32>>())
                 })?;
                 if let Some(dir) = out_dir {

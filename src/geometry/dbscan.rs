@@ -7,7 +7,7 @@
 //! from seeds in index order, so a border point belongs to the earliest cluster reaching it.
 
 use super::GeometryError;
-use super::kdtree::KdTree;
+use super::kdtree::{KdTree, dist_sq_f64};
 use super::math::Point3;
 use crate::config::DbscanConfig;
 
@@ -81,16 +81,9 @@ pub fn dbscan_with_tree(
     super::check_at_least("dbscan.min_points", min_points, 1)?;
     let points = tree.points();
     let n = points.len();
-    // Neighbourhoods in compressed rows: neighbours of i are nbrs[start[i]..start[i + 1]].
-    let mut start: Vec<u32> = Vec::with_capacity(n + 1);
-    let mut nbrs: Vec<u32> = Vec::with_capacity(n * 16);
-    start.push(0);
-    for p in points {
-        // Indices fit in u32: the tree refused more points than that.
-        tree.for_each_within(p, eps, |j, _| nbrs.push(j as u32));
-        start.push(nbrs.len() as u32);
-    }
-    let is_core = |i: usize| (start[i + 1] - start[i]) as usize >= min_points;
+    // Every neighbourhood, searched once (grouped queries, see `neighbourhoods`).
+    let nb = tree.radius_neighbourhoods(eps);
+    let is_core = |i: usize| nb.len_of(i) >= min_points;
     let mut labels = vec![UNVISITED; n];
     let mut n_clusters = 0usize;
     let mut stack: Vec<u32> = Vec::new();
@@ -108,7 +101,7 @@ pub fn dbscan_with_tree(
         stack.push(seed as u32);
         while let Some(p) = stack.pop() {
             let p = p as usize;
-            for &q in &nbrs[start[p] as usize..start[p + 1] as usize] {
+            for &q in nb.of(p) {
                 let q = q as usize;
                 match labels[q] {
                     UNVISITED => {
@@ -134,15 +127,16 @@ pub fn adaptive_eps(tree: &KdTree<'_>, k: usize, percentile: f64) -> Option<f64>
     if k == 0 || tree.len() <= k || !(percentile > 0.0 && percentile <= 1.0) {
         return None;
     }
+    let points = tree.points();
     let mut dists = Vec::with_capacity(tree.len());
-    let mut buf = Vec::with_capacity(k + 1);
-    for p in tree.points().iter().filter(|p| super::is_finite_point(p)) {
-        // k + 1 nearest: the point itself (or a coincident twin) comes first.
-        tree.knn_into(p, k + 1, &mut buf);
-        if let Some(last) = buf.last() {
-            dists.push(last.distance());
-        }
-    }
+    // k + 1 nearest: the point itself (or a coincident twin) is one of them.
+    tree.for_each_hybrid_neighbourhood(f64::INFINITY, k + 1, |i, nbrs| {
+        let far = nbrs
+            .iter()
+            .map(|&j| dist_sq_f64(&points[i], &points[j as usize]))
+            .fold(0.0, f64::max);
+        dists.push(far.sqrt());
+    });
     percentile_linear(&mut dists, percentile)
 }
 

@@ -171,16 +171,35 @@ impl<'a> KdTree<'a> {
             return;
         }
         let r_sq = radius * radius;
+        // The tree's f32 distance decides outright away from the boundary; only candidates
+        // within the f32 error band are re-measured in f64.
+        let sure_inside = (r_sq * (1.0 - RADIUS_SLACK)) as f32;
         tree.query(&arr(q))
             .within::<Metric>(search_radius_sq(r_sq))
             .unsorted()
             .visit(|r| {
                 let index = r.item as usize;
-                let d = dist_sq_f64(q, &self.points[index]);
-                if d < r_sq {
-                    f(index, d);
+                if r.distance < sure_inside {
+                    f(index, r.distance as f64);
+                } else {
+                    let d = dist_sq_f64(q, &self.points[index]);
+                    if d < r_sq {
+                        f(index, d);
+                    }
                 }
             });
+    }
+
+    /// Nearest point of every query, visiting the queries in spatial order (see
+    /// [`spatial_order`]) so consecutive searches walk the same part of the tree; results are
+    /// in query order.
+    pub fn nearest_batch(&self, queries: &[Point3]) -> Vec<Option<Neighbour>> {
+        let mut out = vec![None; queries.len()];
+        for i in spatial_order(queries) {
+            let i = i as usize;
+            out[i] = self.nearest(&queries[i]);
+        }
+        out
     }
 
     /// Every point strictly within `radius` of `q`, sorted by distance, ties by index.
@@ -224,6 +243,13 @@ impl<'a> KdTree<'a> {
         );
         sort_neighbours(out);
     }
+}
+
+/// Indices of `points` sorted along a Morton (Z-order) curve over their bounding cube, 10
+/// bits per axis: visiting queries in this order keeps successive k-d tree searches in cache.
+/// Non-finite points come last, in index order.
+pub fn spatial_order(points: &[Point3]) -> Vec<u32> {
+    super::neighbourhoods::MortonCurve::new(points).order
 }
 
 /// Deterministic order: distance, then index.
@@ -283,6 +309,28 @@ mod tests {
             let expect: Vec<usize> = brute.iter().take(5).map(|b| b.1).collect();
             assert_eq!(hybrid, expect);
         }
+        Ok(())
+    }
+
+    #[test]
+    fn batch_and_spatial_order() -> Result<(), GeometryError> {
+        let points = random_points(3000, 5);
+        let queries = random_points(500, 6);
+        let tree = KdTree::new(&points)?;
+        let batch = tree.nearest_batch(&queries);
+        for (q, b) in queries.iter().zip(&batch) {
+            assert_eq!(*b, tree.nearest(q));
+        }
+        // A permutation, with a NaN point last.
+        let mut pts = queries.clone();
+        pts.push(Point3::new(f32::NAN, 0.0, 0.0));
+        pts.push(Point3::origin());
+        let order = spatial_order(&pts);
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..pts.len() as u32).collect::<Vec<_>>());
+        assert_eq!(*order.last().expect("non-empty"), 500);
+        assert!(spatial_order(&[]).is_empty());
         Ok(())
     }
 

@@ -10,6 +10,7 @@ mod eigen;
 pub mod image;
 pub mod kdtree;
 pub mod math;
+pub mod neighbourhoods;
 pub mod normals;
 pub mod outlier;
 pub mod ransac;

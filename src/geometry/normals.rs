@@ -4,7 +4,7 @@
 
 use super::GeometryError;
 use super::eigen::{Moments, smallest_eigenvector};
-use super::kdtree::{KdTree, Neighbour};
+use super::kdtree::KdTree;
 use super::math::{Point3, Real, Vec3};
 use crate::config::NormalsConfig;
 
@@ -33,23 +33,21 @@ pub fn estimate_normals_with_tree(
     super::check_positive("normals.radius_m", radius_m)?;
     super::check_at_least("normals.max_nn", max_nn, 1)?;
     let points = tree.points();
-    let mut out = Vec::with_capacity(points.len());
-    let mut nbrs: Vec<Neighbour> = Vec::with_capacity(max_nn);
-    for p in points {
-        tree.hybrid_into(p, radius_m, max_nn, &mut nbrs);
-        out.push(normal_of(points, p, &nbrs));
-    }
+    let mut out = vec![DEFAULT_NORMAL; points.len()];
+    tree.for_each_hybrid_neighbourhood(radius_m, max_nn, |i, nbrs| {
+        out[i] = normal_of(points, &points[i], nbrs);
+    });
     Ok(out)
 }
 
 /// PCA normal of one neighbourhood (the smallest-eigenvalue direction of its covariance).
-fn normal_of(points: &[Point3], centre: &Point3, nbrs: &[Neighbour]) -> Vec3 {
+fn normal_of(points: &[Point3], centre: &Point3, nbrs: &[u32]) -> Vec3 {
     if nbrs.len() < 3 {
         return DEFAULT_NORMAL;
     }
     let mut m = Moments::new(centre);
-    for n in nbrs {
-        m.add(&points[n.index]);
+    for &j in nbrs {
+        m.add(&points[j as usize]);
     }
     match smallest_eigenvector(&m.covariance()) {
         Some(v) => Vec3::new(v.x as Real, v.y as Real, v.z as Real),

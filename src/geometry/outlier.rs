@@ -3,8 +3,7 @@
 //! typical mean distance. Used to clean object clouds before boxes are taken from them.
 
 use super::GeometryError;
-use super::is_finite_point;
-use super::kdtree::{KdTree, Neighbour};
+use super::kdtree::{KdTree, dist_sq_f64};
 use super::math::Point3;
 use crate::config::OutlierConfig;
 
@@ -24,15 +23,15 @@ pub fn remove_statistical_outliers(
     super::check_positive("outlier.std_ratio", config.std_ratio as f64)?;
     let tree = KdTree::new(points)?;
     let mut means: Vec<(usize, f64)> = Vec::with_capacity(tree.len());
-    let mut buf: Vec<Neighbour> = Vec::with_capacity(config.nb_neighbors);
-    for (i, p) in points.iter().enumerate() {
-        if !is_finite_point(p) {
-            continue;
-        }
-        tree.knn_into(p, config.nb_neighbors, &mut buf);
-        let sum: f64 = buf.iter().map(|n| n.distance()).sum();
-        means.push((i, sum / buf.len().max(1) as f64));
-    }
+    tree.for_each_hybrid_neighbourhood(f64::INFINITY, config.nb_neighbors, |i, nbrs| {
+        let sum: f64 = nbrs
+            .iter()
+            .map(|&j| dist_sq_f64(&points[i], &points[j as usize]).sqrt())
+            .sum();
+        means.push((i, sum / nbrs.len().max(1) as f64));
+    });
+    // Visited in spatial order; the statistics below and the output want index order.
+    means.sort_unstable_by_key(|m| m.0);
     let n = means.len();
     if n <= 1 {
         return Ok(means.into_iter().map(|(i, _)| i).collect());

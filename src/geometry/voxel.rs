@@ -36,9 +36,12 @@ fn unpack(p: u64) -> VoxelKey {
 /// One axis of a key; `Err` when outside the key range.
 #[inline]
 fn key_axis(c: Real, voxel_size: f64) -> Result<i64, GeometryError> {
-    let k = (c as f64 / voxel_size + 0.5).floor();
-    if k >= -(KEY_LIMIT as f64) && k < KEY_LIMIT as f64 {
-        Ok(k as i64)
+    let v = c as f64 / voxel_size + 0.5;
+    if v >= -(KEY_LIMIT as f64) && v < KEY_LIMIT as f64 {
+        // floor() by truncation (exact in this range): f64::floor is a libm call on the
+        // x86-64 baseline, and this runs once per axis per point.
+        let t = v as i64;
+        Ok(if (t as f64) > v { t - 1 } else { t })
     } else {
         Err(GeometryError::VoxelKeyOutOfRange {
             coordinate: c as f64,
@@ -332,6 +335,10 @@ struct Acc {
 /// Non-finite points are dropped. Occupied voxels are the same as Open3D's
 /// `voxel_down_sample` whenever the cloud's minimum corner lies on a voxel centre (Open3D
 /// anchors its grid at `min_bound - s/2`, this grid at the origin).
+///
+/// One hash map from key to a dense accumulator index, then one sort of (key, index) pairs.
+/// (Bucketing the points by coarse cell first, so each cell's map stays in cache, measured
+/// slower on the 1 M-point bench set: the extra passes cost more than the misses saved.)
 pub fn voxel_downsample(cloud: &PointCloud, voxel_size: f64) -> Result<PointCloud, GeometryError> {
     super::check_positive("voxel_size_m", voxel_size)?;
     let n = cloud.len();
@@ -509,6 +516,53 @@ mod tests {
         assert_eq!(d.colors[1], [0.5, 0.0, 0.0]);
         assert_eq!(d.positions[2], Point3::new(0.02, 0.0, 0.0));
         assert!(d.normals.is_none());
+        Ok(())
+    }
+
+    /// The plain one-map downsampling the bucketed one must reproduce exactly.
+    fn reference_downsample(cloud: &PointCloud, s: f64) -> Vec<(VoxelKey, Point3, [Real; 3])> {
+        let mut map: std::collections::BTreeMap<VoxelKey, (u32, [f64; 6])> = Default::default();
+        for (p, c) in cloud.positions.iter().zip(&cloud.colors) {
+            if let Ok(Some(k)) = voxel_key(p, s) {
+                let e = map.entry(k).or_insert((0, [0.0; 6]));
+                e.0 += 1;
+                let v = [p.x, p.y, p.z, c[0], c[1], c[2]];
+                for d in 0..6 {
+                    e.1[d] += v[d] as f64;
+                }
+            }
+        }
+        map.into_iter()
+            .map(|(k, (n, v))| {
+                let m = |d: usize| (v[d] / n as f64) as Real;
+                (k, Point3::new(m(0), m(1), m(2)), [m(3), m(4), m(5)])
+            })
+            .collect()
+    }
+
+    #[test]
+    fn downsample_matches_reference_on_random_clouds() -> Result<(), GeometryError> {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        for (n, span) in [(50_000, 0.5f32), (30_000, 3.0), (10, 100.0)] {
+            let mut cloud = PointCloud::new();
+            for _ in 0..n {
+                let p = Point3::new(
+                    rng.random_range(-span..span),
+                    rng.random_range(-span..span),
+                    rng.random_range(0.0..span),
+                );
+                cloud.push(p, [rng.random(), rng.random(), rng.random()]);
+            }
+            let d = voxel_downsample(&cloud, 0.01)?;
+            let r = reference_downsample(&cloud, 0.01);
+            assert_eq!(d.len(), r.len());
+            for (i, (k, p, c)) in r.iter().enumerate() {
+                assert_eq!(voxel_key(&d.positions[i], 0.01)?, Some(*k));
+                assert_eq!(d.positions[i], *p);
+                assert_eq!(d.colors[i], *c);
+            }
+        }
         Ok(())
     }
 
