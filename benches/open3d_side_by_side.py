@@ -5,7 +5,8 @@ Both run on ONE thread: OMP_NUM_THREADS=1 and o3d.utility.set_max_threads(1) for
 the whole process (Open3D's TBB workers and the dovsg child included) is pinned to one CPU.
 The kernels alternate (Open3D voxel, dovsg voxel, Open3D dbscan, ...) so that load from
 elsewhere on the machine hits both alike; each time is the best of --repeat runs and includes
-building the k-d tree where the kernel needs one.
+building the k-d tree where the kernel needs one. Both CPU time (process/thread CPU seconds:
+the default for the ratio, steady on a shared machine) and wall-clock time are reported.
 
     kernel   Open3D call                                         dovsg
     voxel    PointCloud.voxel_down_sample(0.01), with colours     geometry::voxel::voxel_downsample
@@ -51,14 +52,16 @@ def log(*a):
 
 
 def best_of(repeat, setup, run):
-    """Best time of `repeat` runs of run(setup()); returns (seconds, last output)."""
-    best, out = float("inf"), None
+    """Best wall and best CPU time of `repeat` runs of run(setup()), and the last output.
+    CPU time is the whole process's (every Open3D thread), all pinned to one core."""
+    wall, cpu, out = float("inf"), float("inf"), None
     for _ in range(repeat):
         arg = setup()
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         out = run(arg)
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    return (wall, cpu), out
 
 
 def read3(path, n):
@@ -72,7 +75,9 @@ def run_dovsg(exe, data, out, kernel, repeat):
     cmd = [str(exe), "bench", "kernels", "--data", str(data), "--out", str(out),
            "--kernel", kernel, "--repeat", str(repeat), "--json", "--log", "warn"]
     res = subprocess.run(cmd, check=True, capture_output=True, text=True)
-    return json.loads(res.stdout.strip().splitlines()[-1])[kernel]
+    r = json.loads(res.stdout.strip().splitlines()[-1])[kernel]
+    cpu = r["cpu_seconds"] if r.get("cpu_seconds") is not None else float("nan")
+    return (r["seconds"], cpu), r
 
 
 def voxel_keys(points, s):
@@ -137,6 +142,9 @@ def main():
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--cpu", type=int, help="CPU to pin to (default: the last one allowed)")
     ap.add_argument("--json", action="store_true", help="end with one JSON line")
+    ap.add_argument("--clock", choices=["cpu", "wall"], default="cpu",
+                    help="time the ratio is taken on (default cpu: on a shared machine, time spent "
+                         "waiting for the core is not the kernel's)")
     args = ap.parse_args()
 
     cpu = args.cpu if args.cpu is not None else max(os.sched_getaffinity(0))
@@ -175,11 +183,11 @@ def main():
     pts, cols = read3(data / v["points"], v["n"]), read3(data / v["colors"], v["n"])
     pc = cloud(pts, cols)
     t_o, o_out = best_of(args.repeat, lambda: pc, lambda p: p.voxel_down_sample(v["voxel_size_m"]))
-    d = run_dovsg(exe, data, out, "voxel", args.repeat)
+    t_d, d = run_dovsg(exe, data, out, "voxel", args.repeat)
     n = d["n_voxels"]
     ok, detail = compare_voxel(o_out, read3(out / "voxel_points.f32", n), read3(out / "voxel_colors.f32", n),
                                v["voxel_size_m"])
-    rows["voxel"] = (t_o, d["seconds"], ok, detail)
+    rows["voxel"] = (t_o, t_d, ok, detail)
     log("voxel", rows["voxel"])
 
     # dbscan
@@ -187,10 +195,10 @@ def main():
     pc = cloud(read3(data / b["points"], b["n"]))
     t_o, o_labels = best_of(args.repeat, lambda: pc,
                             lambda p: p.cluster_dbscan(b["eps_m"], b["min_points"], False))
-    d = run_dovsg(exe, data, out, "dbscan", args.repeat)
+    t_d, d = run_dovsg(exe, data, out, "dbscan", args.repeat)
     ours = np.fromfile(out / "dbscan_labels.i32", dtype="<i4")
     ok, detail = compare_dbscan(o_labels, ours)
-    rows["dbscan"] = (t_o, d["seconds"], ok, detail)
+    rows["dbscan"] = (t_o, t_d, ok, detail)
     log("dbscan", rows["dbscan"])
 
     # knn
@@ -205,10 +213,10 @@ def main():
         return idx.numpy()
 
     t_o, o_idx = best_of(args.repeat, lambda: None, knn)
-    d = run_dovsg(exe, data, out, "knn", args.repeat)
+    t_d, d = run_dovsg(exe, data, out, "knn", args.repeat)
     ours = np.fromfile(out / "knn_indices.u32", dtype="<u4")
     ok, detail = compare_knn(base, queries, o_idx, ours)
-    rows["knn"] = (t_o, d["seconds"], ok, detail)
+    rows["knn"] = (t_o, t_d, ok, detail)
     log("knn", rows["knn"])
 
     # normals (a fresh cloud per run: Open3D orients new normals to existing ones)
@@ -221,18 +229,24 @@ def main():
         return p
 
     t_o, o_pc = best_of(args.repeat, lambda: cloud(npts), normals)
-    d = run_dovsg(exe, data, out, "normals", args.repeat)
+    t_d, d = run_dovsg(exe, data, out, "normals", args.repeat)
     ok, detail = compare_normals(np.asarray(o_pc.normals), read3(out / "normals.f32", nm["n"]))
-    rows["normals"] = (t_o, d["seconds"], ok, detail)
+    rows["normals"] = (t_o, t_d, ok, detail)
     log("normals", rows["normals"])
 
-    print(f"{'kernel':<8} {'Open3D s':>10} {'dovsg s':>10} {'ratio':>7}  agree  details")
+    c = 1 if args.clock == "cpu" else 0
+    print(f"one thread each, best of {args.repeat}; ratio = Open3D / dovsg on {args.clock} time "
+          f"(wall-clock times in brackets)")
+    print(f"{'kernel':<8} {'Open3D s':>19} {'dovsg s':>19} {'ratio':>7}  agree  details")
     for name in KERNELS:
         t_o, t_d, ok, detail = rows[name]
-        print(f"{name:<8} {t_o:>10.4f} {t_d:>10.4f} {t_o / t_d:>6.2f}x  {'yes' if ok else 'NO':<5}  {detail}")
+        print(f"{name:<8} {t_o[c]:>8.4f} ({t_o[1 - c]:>7.4f}) {t_d[c]:>8.4f} ({t_d[1 - c]:>7.4f}) "
+              f"{t_o[c] / t_d[c]:>6.2f}x  {'yes' if ok else 'NO':<5}  {detail}")
     if args.json:
-        print(json.dumps({name: {"open3d_s": r[0], "dovsg_s": r[1], "ratio": r[0] / r[1],
-                                 "outputs_agree": r[2]} for name, r in rows.items()}))
+        print(json.dumps({name: {"open3d_s": r[0][c], "dovsg_s": r[1][c], "ratio": r[0][c] / r[1][c],
+                                 "outputs_agree": r[2], "clock": args.clock,
+                                 "open3d_wall_s": r[0][0], "dovsg_wall_s": r[1][0]}
+                          for name, r in rows.items()}))
 
 
 if __name__ == "__main__":

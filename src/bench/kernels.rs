@@ -46,10 +46,16 @@ impl Kernel {
 /// Timing and output summary of one kernel.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct KernelResult {
-    /// Fastest run, seconds.
+    /// Fastest run, wall-clock seconds.
     pub seconds: f64,
-    /// Every run, seconds, in order.
+    /// Every run, wall-clock seconds, in order.
     pub all_seconds: Vec<f64>,
+    /// Fastest run, CPU seconds of the running thread (`None` where the OS does not say).
+    /// On a shared machine this is the steadier measure: time spent waiting for a core
+    /// is not counted.
+    pub cpu_seconds: Option<f64>,
+    /// Every run, CPU seconds, in order.
+    pub all_cpu_seconds: Vec<f64>,
     /// Output sizes (`n_voxels`, `n_clusters`, `n_noise`, ...).
     #[serde(flatten)]
     pub counts: BTreeMap<&'static str, usize>,
@@ -67,15 +73,20 @@ pub struct KernelsReport {
 impl KernelsReport {
     /// A plain-text table, one kernel per line.
     pub fn to_table(&self) -> String {
-        let mut s = format!("{:<8} {:>12}  outputs\n", "kernel", "seconds");
+        let mut s = format!(
+            "{:<8} {:>12} {:>12}  outputs\n",
+            "kernel", "wall s", "cpu s"
+        );
         for k in Kernel::ALL {
             if let Some(r) = self.kernels.get(k.name()) {
                 let counts: Vec<String> =
                     r.counts.iter().map(|(n, v)| format!("{n}={v}")).collect();
+                let cpu = r.cpu_seconds.map_or("-".to_string(), |c| format!("{c:.6}"));
                 s.push_str(&format!(
-                    "{:<8} {:>12.6}  {}\n",
+                    "{:<8} {:>12.6} {:>12}  {}\n",
                     k.name(),
                     r.seconds,
+                    cpu,
                     counts.join(" ")
                 ));
             }
@@ -84,28 +95,58 @@ impl KernelsReport {
     }
 }
 
+/// CPU time consumed by the calling thread so far, seconds (`CLOCK_THREAD_CPUTIME_ID`, which
+/// unlike /proc's counters includes the running slice); `None` off Unix.
+fn thread_cpu_seconds() -> Option<f64> {
+    #[cfg(unix)]
+    {
+        let t = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
+        Some(t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9)
+    }
+    #[cfg(not(unix))]
+    {
+        None
+    }
+}
+
+/// Wall and CPU durations of every run.
+struct Runs {
+    wall: Vec<f64>,
+    cpu: Vec<f64>,
+}
+
 /// Runs `f` `repeats` times; returns every duration and the last output.
 fn time<T>(
     repeats: usize,
     mut f: impl FnMut() -> Result<T, BenchError>,
-) -> Result<(Vec<f64>, T), BenchError> {
-    let mut all = Vec::with_capacity(repeats);
+) -> Result<(Runs, T), BenchError> {
+    let mut runs = Runs {
+        wall: Vec::with_capacity(repeats),
+        cpu: Vec::with_capacity(repeats),
+    };
     let mut last = None;
     for _ in 0..repeats.max(1) {
+        let c0 = thread_cpu_seconds();
         let t = Instant::now();
         let out = black_box(f()?);
-        all.push(t.elapsed().as_secs_f64());
+        runs.wall.push(t.elapsed().as_secs_f64());
+        if let (Some(a), Some(b)) = (c0, thread_cpu_seconds()) {
+            runs.cpu.push(b - a);
+        }
         last = Some(out);
     }
     // `repeats.max(1)` iterations ran, so `last` is set; the fallback keeps this total.
     let last = last.ok_or(BenchError::NoRuns)?;
-    Ok((all, last))
+    Ok((runs, last))
 }
 
-fn result(all: Vec<f64>, counts: &[(&'static str, usize)]) -> KernelResult {
+fn result(runs: Runs, counts: &[(&'static str, usize)]) -> KernelResult {
+    let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
     KernelResult {
-        seconds: all.iter().copied().fold(f64::INFINITY, f64::min),
-        all_seconds: all,
+        seconds: min(&runs.wall),
+        cpu_seconds: (!runs.cpu.is_empty()).then(|| min(&runs.cpu)),
+        all_seconds: runs.wall,
+        all_cpu_seconds: runs.cpu,
         counts: counts.iter().copied().collect(),
     }
 }
@@ -264,6 +305,10 @@ mod tests {
             assert_eq!(got as usize, best);
         }
         assert!(report.to_table().contains("dbscan"));
+        // Unix reports thread CPU time; each run has both clocks.
+        let v = &report.kernels["voxel"];
+        assert_eq!(v.all_seconds.len(), 1);
+        assert!(v.cpu_seconds.is_some_and(|c| c > 0.0));
         // A missing folder is an I/O error naming the manifest.
         let e = run_kernels(&dir.path().join("nope"), &Kernel::ALL, 1, None).expect_err("missing");
         assert!(e.to_string().contains("manifest.json"), "{e}");

@@ -190,18 +190,6 @@ impl<'a> KdTree<'a> {
             });
     }
 
-    /// Nearest point of every query, visiting the queries in spatial order (see
-    /// [`spatial_order`]) so consecutive searches walk the same part of the tree; results are
-    /// in query order.
-    pub fn nearest_batch(&self, queries: &[Point3]) -> Vec<Option<Neighbour>> {
-        let mut out = vec![None; queries.len()];
-        for i in spatial_order(queries) {
-            let i = i as usize;
-            out[i] = self.nearest(&queries[i]);
-        }
-        out
-    }
-
     /// Every point strictly within `radius` of `q`, sorted by distance, ties by index.
     pub fn within(&self, q: &Point3, radius: f64) -> Vec<Neighbour> {
         let mut out = Vec::new();
@@ -319,8 +307,30 @@ mod tests {
         let tree = KdTree::new(&points)?;
         let batch = tree.nearest_batch(&queries);
         for (q, b) in queries.iter().zip(&batch) {
-            assert_eq!(*b, tree.nearest(q));
+            let (b, one) = (b.expect("found"), tree.nearest(q).expect("found"));
+            assert!(
+                b.index == one.index || b.dist_sq == one.dist_sq,
+                "{b:?} {one:?}"
+            );
         }
+        // Dense queries (big groups) and NaN queries.
+        let mut dense = random_points(4000, 7);
+        dense.iter_mut().for_each(|p| *p *= 0.1);
+        dense.push(Point3::new(f32::NAN, 0.0, 0.0));
+        let batch = tree.nearest_batch(&dense);
+        assert!(batch[4000].is_none());
+        for (q, b) in dense.iter().zip(&batch).take(4000) {
+            let (b, one) = (b.expect("found"), tree.nearest(q).expect("found"));
+            assert!(
+                b.index == one.index || b.dist_sq == one.dist_sq,
+                "{b:?} {one:?}"
+            );
+        }
+        let empty: Vec<Point3> = Vec::new();
+        assert_eq!(
+            KdTree::new(&empty)?.nearest_batch(&queries),
+            vec![None; 500]
+        );
         // A permutation, with a NaN point last.
         let mut pts = queries.clone();
         pts.push(Point3::new(f32::NAN, 0.0, 0.0));

@@ -107,7 +107,7 @@ impl MortonCurve {
 
     /// Octree level whose cells are at most `side` metres (0: finest).
     fn level_for(&self, side: f64) -> u32 {
-        if !(side > self.unit) {
+        if side.is_nan() || side <= self.unit {
             return 0;
         }
         ((side / self.unit).log2().floor() as u32).min(MORTON_BITS)
@@ -191,6 +191,31 @@ impl Candidates {
         });
     }
 
+    /// The smallest of the last computed distances and its candidate (the lowest index on
+    /// ties); `None` without candidates. Two passes: an 8-lane minimum the compiler
+    /// vectorises, then the first position holding it.
+    fn nearest(&self) -> Option<(f32, u32)> {
+        let mut lanes = [f32::INFINITY; 8];
+        let chunks = self.d2.chunks_exact(8);
+        let rest = chunks.remainder();
+        for c in chunks {
+            for l in 0..8 {
+                lanes[l] = if c[l] < lanes[l] { c[l] } else { lanes[l] };
+            }
+        }
+        let min = rest
+            .iter()
+            .chain(&lanes)
+            .fold(f32::INFINITY, |m, &d| if d < m { d } else { m });
+        self.d2
+            .iter()
+            .zip(&self.idx)
+            .filter(|(d, _)| **d == min)
+            .map(|(_, &j)| j)
+            .min()
+            .map(|j| (min, j))
+    }
+
     /// Squared `f32` distances from `p` to every candidate, into `d2`.
     fn distances_to(&mut self, p: &Point3) {
         self.d2.clear();
@@ -214,7 +239,7 @@ impl<'a> KdTree<'a> {
             count: vec![0; n],
             items: Vec::new(),
         };
-        if !(radius > 0.0) || self.is_empty() {
+        if radius.is_nan() || radius <= 0.0 || self.is_empty() {
             return nb;
         }
         let r_sq = radius * radius;
@@ -258,7 +283,7 @@ impl<'a> KdTree<'a> {
         mut f: impl FnMut(usize, &[u32]),
     ) {
         let points = self.points();
-        if self.is_empty() || max_nn == 0 || !(radius > 0.0) {
+        if self.is_empty() || max_nn == 0 || radius.is_nan() || radius <= 0.0 {
             return;
         }
         let r_sq = radius * radius;
@@ -337,6 +362,82 @@ impl<'a> KdTree<'a> {
             }
             guess.set(learn(worst_kth, fewest, max_nn, radius, g));
         });
+    }
+}
+
+impl<'a> KdTree<'a> {
+    /// Nearest point of every query (results in query order; `None` for a non-finite query
+    /// or an empty tree), the same as [`KdTree::nearest`] per query up to exact distance ties.
+    ///
+    /// Queries are grouped by octree cell along a Morton curve (cells grown or shrunk to hold
+    /// about 4 to 12 queries); one radius query per group, `g + spread` around its centre,
+    /// holds every tree point within `g` of each member, so a member whose best candidate is
+    /// within `g` has its answer (`g`: 1.5 x the largest nearest distance of the last group).
+    /// Other members fall back to their own search.
+    pub fn nearest_batch(&self, queries: &[Point3]) -> Vec<Option<Neighbour>> {
+        let mut out = vec![None; queries.len()];
+        if self.is_empty() {
+            return out;
+        }
+        let points = self.points();
+        let curve = MortonCurve::new(queries);
+        let level = std::cell::Cell::new(3);
+        let guess = std::cell::Cell::new(f64::NAN);
+        let mut cand = Candidates::default();
+        curve.for_each_group(
+            || level.get(),
+            |group| {
+                // Keep groups between 4 and 12 queries (more members share a query; fewer
+                // keep the candidate ball, scanned by every member, small).
+                let l = level.get();
+                if group.len() < 4 && l < MORTON_BITS {
+                    level.set(l + 1);
+                } else if group.len() > 12 && l > 0 {
+                    level.set(l - 1);
+                }
+                let g = guess.get();
+                let mut worst: f64 = 0.0;
+                if !g.is_finite() || group.len() < 3 {
+                    for &m in group {
+                        let nn = self.nearest(&queries[m as usize]);
+                        worst = worst.max(nn.map_or(0.0, |n| n.distance()));
+                        out[m as usize] = nn;
+                    }
+                    if worst > 0.0 {
+                        guess.set(1.5 * worst);
+                    }
+                    return;
+                }
+                let (centre, spread) = centre_and_spread(queries, group);
+                if spread > 8.0 * g {
+                    // Too spread out for one candidate ball: search one by one, shrink cells.
+                    level.set(level.get().saturating_sub(1));
+                    for &m in group {
+                        out[m as usize] = self.nearest(&queries[m as usize]);
+                    }
+                    return;
+                }
+                cand.fill(self, &centre, g + spread);
+                let g_lo = (g * g * (1.0 - BAND)) as f32;
+                for &m in group {
+                    let q = &queries[m as usize];
+                    cand.distances_to(q);
+                    let nn = match cand.nearest() {
+                        Some((d, j)) if d <= g_lo => Some(Neighbour {
+                            index: j as usize,
+                            dist_sq: dist_sq_f64(q, &points[j as usize]),
+                        }),
+                        _ => self.nearest(q),
+                    };
+                    worst = worst.max(nn.map_or(0.0, |n| n.distance()));
+                    out[m as usize] = nn;
+                }
+                if worst > 0.0 {
+                    guess.set(1.5 * worst);
+                }
+            },
+        );
+        out
     }
 }
 

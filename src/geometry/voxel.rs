@@ -2,7 +2,9 @@
 //! with averaged colour and an observation count), and voxel downsampling of point clouds.
 //!
 //! Keys are voxel centres, not corners: `key = floor(p / s + 0.5)` and `centre = key * s`, both
-//! computed in `f64` so `f32` rounding never moves a point across a voxel boundary.
+//! computed in `f64` so `f32` rounding never moves a point across a voxel boundary (the key is
+//! evaluated as `floor((p + s/2) / s)`, Open3D's arithmetic, so the two agree even for a
+//! point exactly on a voxel face).
 
 use super::GeometryError;
 use super::boxes::Aabb;
@@ -36,7 +38,9 @@ fn unpack(p: u64) -> VoxelKey {
 /// One axis of a key; `Err` when outside the key range.
 #[inline]
 fn key_axis(c: Real, voxel_size: f64) -> Result<i64, GeometryError> {
-    let v = c as f64 / voxel_size + 0.5;
+    // Evaluated as Open3D does for a grid whose minimum corner is the origin,
+    // (p - (0 - s/2)) / s, so both bin a point lying exactly on a voxel face alike.
+    let v = (c as f64 + voxel_size * 0.5) / voxel_size;
     if v >= -(KEY_LIMIT as f64) && v < KEY_LIMIT as f64 {
         // floor() by truncation (exact in this range): f64::floor is a libm call on the
         // x86-64 baseline, and this runs once per axis per point.
@@ -321,100 +325,155 @@ impl VoxelGrid {
     }
 }
 
-/// Running sums of one output voxel of [`voxel_downsample`].
-#[derive(Clone, Copy)]
-struct Acc {
-    key: u64,
-    n: u32,
-    pos: [f64; 3],
-    rgb: [f64; 3],
-}
-
 /// Voxel downsampling: one point per occupied voxel at the mean of its points, with their
 /// mean colour (and normalised mean normal when the cloud has normals), in key order.
-/// Non-finite points are dropped. Occupied voxels are the same as Open3D's
+/// Non-finite points are dropped. Occupied voxels and means are the same as Open3D's
 /// `voxel_down_sample` whenever the cloud's minimum corner lies on a voxel centre (Open3D
-/// anchors its grid at `min_bound - s/2`, this grid at the origin).
+/// anchors its grid at `min_bound - s/2`, this grid at the origin); each voxel sums its
+/// points in input order, as Open3D does.
 ///
-/// One hash map from key to a dense accumulator index, then one sort of (key, index) pairs.
-/// (Bucketing the points by coarse cell first, so each cell's map stays in cache, measured
-/// slower on the 1 M-point bench set: the extra passes cost more than the misses saved.)
+/// Sort-based grouping: (key, index) pairs are radix-sorted on a compact key (the voxel's
+/// rank in the cloud's key box), then each run of equal keys is summed. The loads of the
+/// summing pass are independent of each other, so they overlap in memory, unlike the
+/// dependent chain of a hash-map probe per point (measured 25-40 % slower on the 1 M-point
+/// bench set). A cloud whose key box exceeds 2^32 voxels falls back to a comparison sort.
 pub fn voxel_downsample(cloud: &PointCloud, voxel_size: f64) -> Result<PointCloud, GeometryError> {
     super::check_positive("voxel_size_m", voxel_size)?;
     let n = cloud.len();
-    let mut slot: FxHashMap<u64, u32> = FxHashMap::default();
-    slot.reserve(n / 4 + 16);
-    let mut accs: Vec<Acc> = Vec::with_capacity(n / 4 + 16);
-    let mut normal_sums: Option<Vec<Vec3>> = cloud.normals.as_ref().map(|_| Vec::new());
-    for (i, p) in cloud.positions.iter().enumerate() {
-        let Some(k) = packed_key(p, voxel_size)? else {
-            continue;
-        };
-        let next = accs.len() as u32;
-        let s = *slot.entry(k).or_insert(next) as usize;
-        if s == accs.len() {
-            accs.push(Acc {
-                key: k,
-                n: 0,
-                pos: [0.0; 3],
-                rgb: [0.0; 3],
-            });
-            if let Some(ns) = normal_sums.as_mut() {
-                ns.push(Vec3::zeros());
+    if n > u32::MAX as usize {
+        return Err(GeometryError::TooManyPoints {
+            count: n,
+            max: u32::MAX as usize,
+        });
+    }
+    let mut keys: Vec<Option<VoxelKey>> = Vec::with_capacity(n);
+    let (mut lo, mut hi) = ([i32::MAX; 3], [i32::MIN; 3]);
+    for p in &cloud.positions {
+        let k = voxel_key(p, voxel_size)?;
+        if let Some(k) = k {
+            for a in 0..3 {
+                lo[a] = lo[a].min(k[a]);
+                hi[a] = hi[a].max(k[a]);
             }
         }
-        let a = &mut accs[s];
-        a.n += 1;
-        a.pos[0] += p.x as f64;
-        a.pos[1] += p.y as f64;
-        a.pos[2] += p.z as f64;
-        if let Some(c) = cloud.colors.get(i) {
-            a.rgb[0] += c[0] as f64;
-            a.rgb[1] += c[1] as f64;
-            a.rgb[2] += c[2] as f64;
-        }
-        if let (Some(ns), Some(nv)) = (normal_sums.as_mut(), cloud.normals.as_ref()) {
-            ns[s] += nv[i];
-        }
+        keys.push(k);
     }
-    let mut order: Vec<(u64, u32)> = accs
-        .iter()
-        .enumerate()
-        .map(|(i, a)| (a.key, i as u32))
-        .collect();
-    order.sort_unstable_by_key(|o| o.0);
-    let mut out = PointCloud::with_capacity(order.len());
-    for &(_, i) in &order {
-        let a = &accs[i as usize];
-        let inv = 1.0 / a.n as f64;
-        out.positions.push(Point3::new(
-            (a.pos[0] * inv) as Real,
-            (a.pos[1] * inv) as Real,
-            (a.pos[2] * inv) as Real,
-        ));
-        out.colors.push([
-            (a.rgb[0] * inv) as Real,
-            (a.rgb[1] * inv) as Real,
-            (a.rgb[2] * inv) as Real,
-        ]);
-    }
-    if let Some(ns) = normal_sums {
-        out.normals = Some(
-            order
-                .iter()
-                .map(|&(_, i)| {
-                    let v = ns[i as usize];
-                    let norm = v.norm();
-                    if norm > 0.0 && norm.is_finite() {
-                        v / norm
-                    } else {
-                        DEFAULT_NORMAL
-                    }
+    let span = |a: usize| (hi[a] as i64 - lo[a] as i64 + 1).max(1) as u64;
+    let cells = span(0).saturating_mul(span(1)).saturating_mul(span(2));
+    let mut out = PointCloud::with_capacity(n / 4);
+    let mut normals = cloud.normals.as_ref().map(|_| Vec::with_capacity(n / 4));
+    let mut emit = |mean: VoxelMean| {
+        out.positions.push(mean.position);
+        out.colors.push(mean.rgb);
+        if let Some(ns) = normals.as_mut() {
+            ns.push(mean.normal);
+        }
+    };
+    if cells <= 1 << 32 {
+        // Compact key: rank of the voxel in the key box, lexicographic like the keys.
+        let (sy, sz) = (span(1), span(2));
+        let mut pairs: Vec<u64> = keys
+            .iter()
+            .enumerate()
+            .filter_map(|(i, k)| {
+                k.map(|k| {
+                    let r = |a: usize| (k[a] as i64 - lo[a] as i64) as u64;
+                    (((r(0) * sy + r(1)) * sz + r(2)) << 32) | i as u64
                 })
-                .collect(),
-        );
+            })
+            .collect();
+        drop(keys);
+        let key_bits = 64 - (cells - 1).leading_zeros();
+        radix_sort_high(&mut pairs, key_bits);
+        for run in pairs.chunk_by(|a, b| a >> 32 == b >> 32) {
+            emit(voxel_mean(cloud, run.iter().map(|&x| x as u32 as usize)));
+        }
+    } else {
+        let mut pairs: Vec<(u64, u32)> = keys
+            .iter()
+            .enumerate()
+            .filter_map(|(i, k)| k.map(|k| (pack(k), i as u32)))
+            .collect();
+        drop(keys);
+        pairs.sort_unstable();
+        for run in pairs.chunk_by(|a, b| a.0 == b.0) {
+            emit(voxel_mean(cloud, run.iter().map(|&(_, i)| i as usize)));
+        }
     }
+    out.normals = normals;
     Ok(out)
+}
+
+/// Mean position, colour and normal of the points of one voxel.
+struct VoxelMean {
+    position: Point3,
+    rgb: [Real; 3],
+    normal: Vec3,
+}
+
+/// Sums in `f64`, in the order given (input order: the sorts are stable).
+#[inline]
+fn voxel_mean(cloud: &PointCloud, run: impl Iterator<Item = usize>) -> VoxelMean {
+    let (mut c, mut pos, mut rgb, mut nrm) = (0u32, [0.0f64; 3], [0.0f64; 3], Vec3::zeros());
+    for i in run {
+        c += 1;
+        let p = &cloud.positions[i];
+        pos[0] += p.x as f64;
+        pos[1] += p.y as f64;
+        pos[2] += p.z as f64;
+        if let Some(col) = cloud.colors.get(i) {
+            rgb[0] += col[0] as f64;
+            rgb[1] += col[1] as f64;
+            rgb[2] += col[2] as f64;
+        }
+        if let Some(nv) = cloud.normals.as_ref().and_then(|ns| ns.get(i)) {
+            nrm += nv;
+        }
+    }
+    let inv = 1.0 / c.max(1) as f64;
+    let m = |v: f64| (v * inv) as Real;
+    let norm = nrm.norm();
+    VoxelMean {
+        position: Point3::new(m(pos[0]), m(pos[1]), m(pos[2])),
+        rgb: [m(rgb[0]), m(rgb[1]), m(rgb[2])],
+        normal: if norm > 0.0 && norm.is_finite() {
+            nrm / norm
+        } else {
+            DEFAULT_NORMAL
+        },
+    }
+}
+
+/// Stable LSD radix sort of `v` by bits `32 .. 32 + key_bits` (the low 32 bits ride along),
+/// in passes of at most 11 bits.
+fn radix_sort_high(v: &mut Vec<u64>, key_bits: u32) {
+    if v.len() < 2 || key_bits == 0 {
+        return;
+    }
+    let passes = key_bits.div_ceil(11);
+    let bits = key_bits.div_ceil(passes);
+    let mask = (1u64 << bits) - 1;
+    let mut tmp = vec![0u64; v.len()];
+    let mut counts = vec![0usize; 1 << bits];
+    for pass in 0..passes {
+        let shift = 32 + pass * bits;
+        counts.fill(0);
+        for &x in v.iter() {
+            counts[((x >> shift) & mask) as usize] += 1;
+        }
+        let mut sum = 0;
+        for c in counts.iter_mut() {
+            let here = *c;
+            *c = sum;
+            sum += here;
+        }
+        for &x in v.iter() {
+            let b = ((x >> shift) & mask) as usize;
+            tmp[counts[b]] = x;
+            counts[b] += 1;
+        }
+        std::mem::swap(v, &mut tmp);
+    }
 }
 
 #[cfg(test)]
@@ -527,8 +586,8 @@ mod tests {
                 let e = map.entry(k).or_insert((0, [0.0; 6]));
                 e.0 += 1;
                 let v = [p.x, p.y, p.z, c[0], c[1], c[2]];
-                for d in 0..6 {
-                    e.1[d] += v[d] as f64;
+                for (sum, x) in e.1.iter_mut().zip(v) {
+                    *sum += x as f64;
                 }
             }
         }
@@ -564,6 +623,21 @@ mod tests {
             }
         }
         Ok(())
+    }
+
+    #[test]
+    fn radix_sort_is_a_stable_sort() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for bits in [1u32, 9, 20, 32] {
+            let mut v: Vec<u64> = (0..5000u64)
+                .map(|i| ((rng.random::<u64>() & ((1u64 << bits) - 1)) << 32) | i)
+                .collect();
+            let mut expect = v.clone();
+            expect.sort_by_key(|x| x >> 32);
+            radix_sort_high(&mut v, bits);
+            assert_eq!(v, expect, "{bits} bits");
+        }
     }
 
     #[test]
