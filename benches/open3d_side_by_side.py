@@ -140,6 +140,8 @@ def main():
     ap.add_argument("--dovsg", type=Path, help="dovsg binary (default: cargo build --release)")
     ap.add_argument("--data", type=Path, default=ROOT / "target" / "bench-data")
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--fresh", action="store_true",
+                    help="rewrite the point sets even if DIR already has a manifest")
     ap.add_argument("--cpu", type=int, help="CPU to pin to (default: the last one allowed)")
     ap.add_argument("--json", action="store_true", help="end with one JSON line")
     ap.add_argument("--clock", choices=["cpu", "wall"], default="cpu",
@@ -160,7 +162,7 @@ def main():
         subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
         exe = ROOT / "target" / "release" / "dovsg"
     data = args.data
-    if not (data / "manifest.json").exists():
+    if args.fresh or not (data / "manifest.json").exists():
         log(f"writing the seeded point sets into {data} ...")
         subprocess.run([str(exe), "bench", "data", "--out", str(data)], check=True,
                        stdout=subprocess.DEVNULL)

@@ -12,14 +12,14 @@ use std::path::PathBuf;
 /// Why a benchmark command failed.
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
-    #[error("{path}: {source}")]
+    #[error("cannot access {path}")]
     Io {
         path: PathBuf,
         source: std::io::Error,
     },
     #[error("{path}: {reason}")]
     BadData { path: PathBuf, reason: String },
-    #[error("kernel failed: {source}")]
+    #[error("a geometry kernel failed")]
     Kernel {
         #[from]
         source: GeometryError,

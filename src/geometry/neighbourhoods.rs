@@ -193,7 +193,7 @@ impl Candidates {
 
     /// The smallest of the last computed distances and its candidate (the lowest index on
     /// ties); `None` without candidates. Two passes: an 8-lane minimum the compiler
-    /// vectorises, then the first position holding it.
+    /// vectorises, then the lowest candidate index holding it.
     fn nearest(&self) -> Option<(f32, u32)> {
         let mut lanes = [f32::INFINITY; 8];
         let chunks = self.d2.chunks_exact(8);
