@@ -237,8 +237,9 @@ def main():
     log("normals", rows["normals"])
 
     c = 1 if args.clock == "cpu" else 0
+    other = "wall" if args.clock == "cpu" else "cpu"
     print(f"one thread each, best of {args.repeat}; ratio = Open3D / dovsg on {args.clock} time "
-          f"(wall-clock times in brackets)")
+          f"({other} time in brackets)")
     print(f"{'kernel':<8} {'Open3D s':>19} {'dovsg s':>19} {'ratio':>7}  agree  details")
     for name in KERNELS:
         t_o, t_d, ok, detail = rows[name]
