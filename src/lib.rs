@@ -5,6 +5,7 @@
 //! adapters at the edge. Binaries and scripts use this library through `main.rs`.
 
 pub mod bag;
+pub mod bench;
 pub mod config;
 pub mod executive;
 pub mod geometry;

@@ -48,6 +48,46 @@ enum Command {
     Graph(GraphArgs),
     /// Synthesise homes, build and update their memory, and score it against ground truth.
     Eval(EvalArgs),
+    /// Benchmarks of the geometry kernels.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchCommand {
+    /// Write the seeded benchmark point sets and their manifest (manifest.json) into a folder.
+    Data(BenchDataArgs),
+    /// Time the geometry kernels on the point sets of a folder (one thread, best of --repeat).
+    Kernels(BenchKernelsArgs),
+}
+
+#[derive(Args, Debug)]
+struct BenchDataArgs {
+    /// Folder to write (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Seed of the synthetic sets.
+    #[arg(long, default_value_t = 2024)]
+    seed: u64,
+}
+
+#[derive(Args, Debug)]
+struct BenchKernelsArgs {
+    /// Folder with manifest.json and the point sets (see `dovsg bench data`).
+    #[arg(long, value_name = "DIR")]
+    data: PathBuf,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Runs per kernel; the fastest is reported.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
+    repeat: u64,
+    /// Only these kernels (repeatable); all by default.
+    #[arg(long, value_name = "NAME", value_parser = ["voxel", "dbscan", "knn", "normals"])]
+    kernel: Vec<String>,
+    /// Also write each kernel's output into this folder (for comparison).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -260,13 +300,63 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let config = load_config(&cli.config)?;
             eval(&args, &config)
         }
+        Command::Bench(BenchCommand::Data(args)) => bench_data(&args),
+        Command::Bench(BenchCommand::Kernels(args)) => bench_kernels(&args),
     }
+}
+
+fn bench_failure(e: dovsg::bench::BenchError) -> Failure {
+    if e.is_input() {
+        Failure::Input(e.into())
+    } else {
+        Failure::Runtime(e.into())
+    }
+}
+
+fn bench_data(args: &BenchDataArgs) -> Result<(), Failure> {
+    dovsg::bench::data::write_data_set(&args.out, args.seed).map_err(bench_failure)?;
+    println!("{}", args.out.join(dovsg::bench::data::MANIFEST).display());
+    Ok(())
+}
+
+fn bench_kernels(args: &BenchKernelsArgs) -> Result<(), Failure> {
+    use dovsg::bench::kernels::{Kernel, run_kernels};
+    let kernels: Vec<Kernel> = if args.kernel.is_empty() {
+        Kernel::ALL.to_vec()
+    } else {
+        // clap restricted the names to the known ones.
+        args.kernel
+            .iter()
+            .filter_map(|n| Kernel::from_name(n))
+            .collect()
+    };
+    let report = run_kernels(
+        &args.data,
+        &kernels,
+        args.repeat as usize,
+        args.out.as_deref(),
+    )
+    .map_err(bench_failure)?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string(&report).context("serialise report")?
+        );
+    } else {
+        print!("{}", report.to_table());
+    }
+    Ok(())
 }
 
 fn eval(args: &EvalArgs, config: &Config) -> Result<(), Failure> {
     let seeds = parse_seeds(&args.seeds)
         .filter(|s| !s.is_empty())
-        .ok_or_else(|| Failure::input(anyhow::anyhow!("--seeds {}: expected A..B or a list A,B,C", args.seeds)))?;
+        .ok_or_else(|| {
+            Failure::input(anyhow::anyhow!(
+                "--seeds {}: expected A..B or a list A,B,C",
+                args.seeds
+            ))
+        })?;
     let noise = NoiseSelection::parse(&args.noise)
         .with_context(|| format!("--noise {}", args.noise))
         .map_err(Failure::input)?;
@@ -281,20 +371,37 @@ fn eval(args: &EvalArgs, config: &Config) -> Result<(), Failure> {
     let report = dovsg::executive::eval::evaluate(config, &opts)
         .map_err(|e| exec_failure(e, "eval".to_string()))?;
     if let Some(path) = &args.json_out {
-        std::fs::write(path, serde_json::to_string_pretty(&report).context("JSON output")?)
-            .with_context(|| format!("write {}", path.display()))?;
+        std::fs::write(
+            path,
+            serde_json::to_string_pretty(&report).context("JSON output")?,
+        )
+        .with_context(|| format!("write {}", path.display()))?;
     }
     println!("noise: {}", report.noise);
-    println!("{:>5} {:>8} {:>8} {:>6} {:>6} {:>9} {:>6} {:>6}  missed / extra", "seed", "recall", "prec", "dups", "objs", "err_cm", "SGA", "edgeR");
+    println!(
+        "{:>5} {:>8} {:>8} {:>6} {:>6} {:>9} {:>6} {:>6}  missed / extra",
+        "seed", "recall", "prec", "dups", "objs", "err_cm", "SGA", "edgeR"
+    );
     for s in &report.seeds {
         let o = &s.scan.objects;
         println!(
             "{:>5} {:>8.3} {:>8.3} {:>6} {:>6} {:>9.1} {:>6} {:>6.3}  {:?} / {:?}",
-            s.seed, o.recall, o.precision, o.duplicates, o.mapped, o.mean_centroid_error_m * 100.0,
-            s.scan.graph.sga, s.scan.graph.edge_recall, o.missed_classes, o.false_positive_classes
+            s.seed,
+            o.recall,
+            o.precision,
+            o.duplicates,
+            o.mapped,
+            o.mean_centroid_error_m * 100.0,
+            s.scan.graph.sga,
+            s.scan.graph.edge_recall,
+            o.missed_classes,
+            o.false_positive_classes
         );
     }
-    println!("mean recall {:.3}, mean precision {:.3}, duplicates {}", report.mean_scan_recall, report.mean_scan_precision, report.total_duplicates);
+    println!(
+        "mean recall {:.3}, mean precision {:.3}, duplicates {}",
+        report.mean_scan_recall, report.mean_scan_precision, report.total_duplicates
+    );
     Ok(())
 }
 
@@ -413,7 +520,10 @@ fn graph(args: &GraphArgs) -> Result<(), Failure> {
                 .map_err(Failure::input)?
                 .ok_or_else(|| Failure::input(anyhow::anyhow!("{}: no map yet", ctx())))?,
         };
-        let (map, graph) = store.load(Some(version)).with_context(ctx).map_err(Failure::input)?;
+        let (map, graph) = store
+            .load(Some(version))
+            .with_context(ctx)
+            .map_err(Failure::input)?;
         let stamp = store
             .versions()
             .with_context(ctx)
@@ -441,7 +551,12 @@ fn graph(args: &GraphArgs) -> Result<(), Failure> {
             Ok(())
         }
         None => {
-            println!("version {} ({} objects, {} edges)", after.version, after.objects.len(), after.edges.len());
+            println!(
+                "version {} ({} objects, {} edges)",
+                after.version,
+                after.objects.len(),
+                after.edges.len()
+            );
             let class_of = |id: u32| {
                 after
                     .objects
@@ -456,7 +571,11 @@ fn graph(args: &GraphArgs) -> Result<(), Failure> {
                     None => "(no relation)".to_string(),
                     Some(e) => match e.parent {
                         None => format!("{:?} the floor", e.relation).to_lowercase(),
-                        Some(p) => format!("{} {} #{p}", format!("{:?}", e.relation).to_lowercase(), class_of(p)),
+                        Some(p) => format!(
+                            "{} {} #{p}",
+                            format!("{:?}", e.relation).to_lowercase(),
+                            class_of(p)
+                        ),
                     },
                 };
                 println!(

@@ -11,7 +11,9 @@ use crate::memory::graph_json::SceneGraphJson;
 use crate::memory::store::Store;
 use crate::sim::NoiseSelection;
 use crate::sim::scene::Scene;
-use crate::sim::score::{GraphScores, MATCH_DISTANCE_M, ObjectScores, match_objects, score_graph, score_objects};
+use crate::sim::score::{
+    GraphScores, MATCH_DISTANCE_M, ObjectScores, match_objects, score_graph, score_objects,
+};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -61,7 +63,10 @@ fn read_scene(path: &Path) -> Result<Scene, ExecError> {
 }
 
 /// Scores the head version of a memory folder against a true scene.
-pub fn score_memory(memory: &Path, scene: &Scene) -> Result<(SceneGraphJson, StepScores), ExecError> {
+pub fn score_memory(
+    memory: &Path,
+    scene: &Scene,
+) -> Result<(SceneGraphJson, StepScores), ExecError> {
     let store = Store::open(memory)?;
     let (map, graph) = store.load(None)?;
     let doc = SceneGraphJson::new(store.head()?.unwrap_or(0), 0, &map, &graph);
@@ -84,7 +89,11 @@ fn noise_name(n: &NoiseSelection) -> String {
     if n.pose {
         parts.push("pose");
     }
-    if parts.is_empty() { "none".to_string() } else { parts.join(",") }
+    if parts.is_empty() {
+        "none".to_string()
+    } else {
+        parts.join(",")
+    }
 }
 
 /// Runs the evaluation over all seeds.
@@ -93,7 +102,10 @@ pub fn evaluate(config: &Config, opts: &EvalOptions) -> Result<EvalReport, ExecE
     for &seed in &opts.seeds {
         let dir = opts.work.join(format!("seed-{seed}"));
         if dir.exists() {
-            std::fs::remove_dir_all(&dir).map_err(|source| ExecError::Write { path: dir.clone(), source })?;
+            std::fs::remove_dir_all(&dir).map_err(|source| ExecError::Write {
+                path: dir.clone(),
+                source,
+            })?;
         }
         synth(
             config,
@@ -111,7 +123,12 @@ pub fn evaluate(config: &Config, opts: &EvalOptions) -> Result<EvalReport, ExecE
         times.time("build", || {
             build_map(
                 config,
-                &BuildOptions { bag: dir.join("scan.mcap"), memory: memory.clone(), offline: opts.offline, quiet: opts.quiet },
+                &BuildOptions {
+                    bag: dir.join("scan.mcap"),
+                    memory: memory.clone(),
+                    offline: opts.offline,
+                    quiet: opts.quiet,
+                },
             )
         })?;
         let scene = read_scene(&dir.join("scene.json"))?;
@@ -123,7 +140,11 @@ pub fn evaluate(config: &Config, opts: &EvalOptions) -> Result<EvalReport, ExecE
             duplicates = scan.objects.duplicates,
             "scan scored"
         );
-        seeds.push(SeedResult { seed, scan, build_seconds: times.0.first().map(|t| t.1).unwrap_or(0.0) });
+        seeds.push(SeedResult {
+            seed,
+            scan,
+            build_seconds: times.0.first().map(|t| t.1).unwrap_or(0.0),
+        });
     }
     let n = seeds.len().max(1) as Real;
     Ok(EvalReport {

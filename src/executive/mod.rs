@@ -2,8 +2,8 @@
 //! (bags, models, the store) to the pure algorithm cores, with progress on stderr and one
 //! report per job. It owns the wall clock (stage timings); the cores never read it.
 
-pub mod keyframes;
 pub mod eval;
+pub mod keyframes;
 pub mod map_build;
 pub mod synth;
 
@@ -48,7 +48,10 @@ impl ExecError {
                 !matches!(e, StoreError::Sqlite { .. } | StoreError::Folder { .. })
             }
             ExecError::Perception(_) => true,
-            ExecError::Mapping(_) | ExecError::Geometry(_) | ExecError::Sim(_) | ExecError::Write { .. } => false,
+            ExecError::Mapping(_)
+            | ExecError::Geometry(_)
+            | ExecError::Sim(_)
+            | ExecError::Write { .. } => false,
         }
     }
 }

@@ -13,7 +13,8 @@ use crate::msg::builtin_interfaces::Time;
 use crate::msg::std_msgs::Header;
 use crate::msg::tf2_msgs::TFMessage;
 use crate::msg::vision_msgs::{
-    BoundingBox2D, Detection2D, Detection2DArray, ObjectHypothesis, ObjectHypothesisWithPose, Point2D, Pose2D,
+    BoundingBox2D, Detection2D, Detection2DArray, ObjectHypothesis, ObjectHypothesisWithPose,
+    Point2D, Pose2D,
 };
 use crate::sim::SimError;
 use crate::sim::noise::NoiseSelection;
@@ -76,7 +77,12 @@ pub struct FrameBagWriter<'c> {
 }
 
 impl<'c> FrameBagWriter<'c> {
-    pub fn create(path: &Path, config: &'c Config, plan: &Plan, compression: Compression) -> Result<Self, BagError> {
+    pub fn create(
+        path: &Path,
+        config: &'c Config,
+        plan: &Plan,
+        compression: Compression,
+    ) -> Result<Self, BagError> {
         Ok(Self {
             writer: BagWriter::create(path, compression)?,
             config,
@@ -94,21 +100,39 @@ impl<'c> FrameBagWriter<'c> {
         let world = &self.config.map.world_frame;
         if !self.wrote_static {
             let mount = TFMessage {
-                transforms: vec![transform_stamped(CAMERA_LINK, OPTICAL_FRAME, &self.camera_link_from_optical, stamp)],
+                transforms: vec![transform_stamped(
+                    CAMERA_LINK,
+                    OPTICAL_FRAME,
+                    &self.camera_link_from_optical,
+                    stamp,
+                )],
             };
             self.writer.write(&t.tf_static, &mount, stamp)?;
             self.wrote_static = true;
         }
         let tf = TFMessage {
-            transforms: vec![transform_stamped(world, CAMERA_LINK, &frame.map_from_camera_link, stamp)],
+            transforms: vec![transform_stamped(
+                world,
+                CAMERA_LINK,
+                &frame.map_from_camera_link,
+                stamp,
+            )],
         };
         self.writer.write(&t.tf, &tf, stamp)?;
         let header = Header {
             stamp: Time::from_nanos(stamp),
             frame_id: OPTICAL_FRAME.to_string(),
         };
-        self.writer.write(&t.camera_info, &camera_info(&self.camera, header.clone()), stamp)?;
-        self.writer.write(&t.depth, &depth_to_msg_mm(&frame.depth, header.clone()), stamp)?;
+        self.writer.write(
+            &t.camera_info,
+            &camera_info(&self.camera, header.clone()),
+            stamp,
+        )?;
+        self.writer.write(
+            &t.depth,
+            &depth_to_msg_mm(&frame.depth, header.clone()),
+            stamp,
+        )?;
         let detections = Detection2DArray {
             header: header.clone(),
             detections: frame
@@ -127,7 +151,10 @@ impl<'c> FrameBagWriter<'c> {
                         }],
                         bbox: BoundingBox2D {
                             center: Pose2D {
-                                position: Point2D { x: c[0] as f64, y: c[1] as f64 },
+                                position: Point2D {
+                                    x: c[0] as f64,
+                                    y: c[1] as f64,
+                                },
                                 theta: 0.0,
                             },
                             size_x: s[0] as f64,
@@ -139,8 +166,13 @@ impl<'c> FrameBagWriter<'c> {
                 .collect(),
         };
         self.writer.write(&t.detections, &detections, stamp)?;
-        self.writer.write(&t.detection_masks, &mask_to_msg(&frame.mask, header.clone()), stamp)?;
-        self.writer.write(&t.color, &rgb_to_msg(&frame.rgb, header), stamp)?;
+        self.writer.write(
+            &t.detection_masks,
+            &mask_to_msg(&frame.mask, header.clone()),
+            stamp,
+        )?;
+        self.writer
+            .write(&t.color, &rgb_to_msg(&frame.rgb, header), stamp)?;
         Ok(())
     }
 
@@ -180,9 +212,13 @@ pub fn synth(config: &Config, opts: &SynthOptions) -> Result<SynthReport, ExecEr
     create_dir(&opts.out)?;
     write_json(&opts.out.join("scene.json"), &plan.scene)?;
     let label = |s: &'static str| if opts.quiet { None } else { Some(s) };
-    let mut bag = FrameBagWriter::create(&opts.out.join("scan.mcap"), config, &plan, opts.compression)?;
-    FrameSource::new(&plan.scene, &cfg, opts.noise, opts.seed, 0)?
-        .render_all(&plan.scan, label("scan"), |f| -> Result<(), SynthError> { Ok(bag.write(&f)?) })?;
+    let mut bag =
+        FrameBagWriter::create(&opts.out.join("scan.mcap"), config, &plan, opts.compression)?;
+    FrameSource::new(&plan.scene, &cfg, opts.noise, opts.seed, 0)?.render_all(
+        &plan.scan,
+        label("scan"),
+        |f| -> Result<(), SynthError> { Ok(bag.write(&f)?) },
+    )?;
     bag.finish()?;
     let mut levels = Vec::new();
     for (k, lv) in plan.levels.iter().enumerate() {
@@ -190,9 +226,13 @@ pub fn synth(config: &Config, opts: &SynthOptions) -> Result<SynthReport, ExecEr
         let dir = opts.out.join(name);
         create_dir(&dir)?;
         write_json(&dir.join("scene.json"), &lv.scene)?;
-        let mut bag = FrameBagWriter::create(&dir.join("obs.mcap"), config, &plan, opts.compression)?;
-        FrameSource::new(&lv.scene, &cfg, opts.noise, opts.seed, k as u64 + 1)?
-            .render_all(&lv.views, label(name), |f| -> Result<(), SynthError> { Ok(bag.write(&f)?) })?;
+        let mut bag =
+            FrameBagWriter::create(&dir.join("obs.mcap"), config, &plan, opts.compression)?;
+        FrameSource::new(&lv.scene, &cfg, opts.noise, opts.seed, k as u64 + 1)?.render_all(
+            &lv.views,
+            label(name),
+            |f| -> Result<(), SynthError> { Ok(bag.write(&f)?) },
+        )?;
         bag.finish()?;
         levels.push((name.to_string(), lv.views.len()));
     }

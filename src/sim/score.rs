@@ -78,7 +78,11 @@ pub fn match_objects(map: &SceneGraphJson, scene: &Scene, max_distance_m: Real) 
             out.false_positives.push(m.id);
         }
     }
-    out.missed = truth.iter().map(|t| t.id).filter(|id| !used_true.contains(id)).collect();
+    out.missed = truth
+        .iter()
+        .map(|t| t.id)
+        .filter(|id| !used_true.contains(id))
+        .collect();
     out
 }
 
@@ -102,8 +106,13 @@ pub fn score_objects(map: &SceneGraphJson, scene: &Scene, matching: &Matching) -
     let expected = expected_objects(scene);
     let matched = matching.map_to_true.len();
     let errors: Vec<Real> = matching.distances.values().copied().collect();
-    let class_of_true: BTreeMap<u32, &str> = expected.iter().map(|t| (t.id, t.class.as_str())).collect();
-    let class_of_map: BTreeMap<u32, &str> = map.objects.iter().map(|o| (o.id, o.class.as_str())).collect();
+    let class_of_true: BTreeMap<u32, &str> =
+        expected.iter().map(|t| (t.id, t.class.as_str())).collect();
+    let class_of_map: BTreeMap<u32, &str> = map
+        .objects
+        .iter()
+        .map(|o| (o.id, o.class.as_str()))
+        .collect();
     ObjectScores {
         expected: expected.len(),
         mapped: map.objects.len(),
@@ -111,9 +120,17 @@ pub fn score_objects(map: &SceneGraphJson, scene: &Scene, matching: &Matching) -
         recall: ratio(matched, expected.len()),
         precision: ratio(matched, map.objects.len()),
         duplicates: matching.duplicates.len(),
-        mean_centroid_error_m: if errors.is_empty() { 0.0 } else { errors.iter().sum::<Real>() / errors.len() as Real },
+        mean_centroid_error_m: if errors.is_empty() {
+            0.0
+        } else {
+            errors.iter().sum::<Real>() / errors.len() as Real
+        },
         max_centroid_error_m: errors.iter().copied().fold(0.0, Real::max),
-        missed_classes: matching.missed.iter().filter_map(|id| class_of_true.get(id).map(|c| c.to_string())).collect(),
+        missed_classes: matching
+            .missed
+            .iter()
+            .filter_map(|id| class_of_true.get(id).map(|c| c.to_string()))
+            .collect(),
         false_positive_classes: matching
             .false_positives
             .iter()
@@ -125,7 +142,11 @@ pub fn score_objects(map: &SceneGraphJson, scene: &Scene, matching: &Matching) -
 
 /// `a / b`, 1 when both are 0 (nothing expected, nothing found).
 pub fn ratio(a: usize, b: usize) -> Real {
-    if b == 0 { if a == 0 { 1.0 } else { 0.0 } } else { a as Real / b as Real }
+    if b == 0 {
+        if a == 0 { 1.0 } else { 0.0 }
+    } else {
+        a as Real / b as Real
+    }
 }
 
 /// An edge as (child, parent, relation) in true ids; parent `None` is the floor.
@@ -159,8 +180,17 @@ pub fn true_edges(scene: &Scene) -> BTreeSet<TrueEdge> {
 /// The map's edges translated to true ids through the matching; edges touching an
 /// unmatched object stay, with an id no true object has, so they count as wrong.
 pub fn mapped_edges(map: &SceneGraphJson, matching: &Matching) -> BTreeSet<TrueEdge> {
-    let tr = |id: u32| matching.map_to_true.get(&id).copied().unwrap_or(u32::MAX - id);
-    map.edges.iter().map(|e| (tr(e.child), e.parent.map(tr), e.relation)).collect()
+    let tr = |id: u32| {
+        matching
+            .map_to_true
+            .get(&id)
+            .copied()
+            .unwrap_or(u32::MAX - id)
+    };
+    map.edges
+        .iter()
+        .map(|e| (tr(e.child), e.parent.map(tr), e.relation))
+        .collect()
 }
 
 /// Scene-graph scores.
