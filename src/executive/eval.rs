@@ -12,8 +12,10 @@ use crate::memory::store::Store;
 use crate::sim::NoiseSelection;
 use crate::sim::scene::Scene;
 use crate::sim::score::{
-    GraphScores, MATCH_DISTANCE_M, ObjectScores, match_objects, score_graph, score_objects,
+    GraphScores, MATCH_DISTANCE_M, ObjectScores, Truth, match_objects, observed_centroids,
+    score_graph, score_objects,
 };
+use crate::sim::trajectory::scan_loop;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -65,15 +67,15 @@ fn read_scene(path: &Path) -> Result<Scene, ExecError> {
 /// Scores the head version of a memory folder against a true scene.
 pub fn score_memory(
     memory: &Path,
-    scene: &Scene,
+    truth: &Truth<'_>,
 ) -> Result<(SceneGraphJson, StepScores), ExecError> {
     let store = Store::open(memory)?;
     let (map, graph) = store.load(None)?;
     let doc = SceneGraphJson::new(store.head()?.unwrap_or(0), 0, &map, &graph);
-    let matching = match_objects(&doc, scene, MATCH_DISTANCE_M);
+    let matching = match_objects(&doc, truth, MATCH_DISTANCE_M);
     let scores = StepScores {
-        objects: score_objects(&doc, scene, &matching),
-        graph: score_graph(&doc, scene, &matching),
+        objects: score_objects(&doc, truth, &matching),
+        graph: score_graph(&doc, truth, &matching),
     };
     Ok((doc, scores))
 }
@@ -132,7 +134,13 @@ pub fn evaluate(config: &Config, opts: &EvalOptions) -> Result<EvalReport, ExecE
             )
         })?;
         let scene = read_scene(&dir.join("scene.json"))?;
-        let (_, scan) = score_memory(&memory, &scene)?;
+        let cfg = super::synth::sim_config(config, opts.frames);
+        let poses = scan_loop(&scene.room, cfg.scan_frames as usize);
+        let truth = Truth {
+            scene: &scene,
+            observed: observed_centroids(&scene, &cfg, &poses)?,
+        };
+        let (_, scan) = score_memory(&memory, &truth)?;
         tracing::info!(
             seed,
             recall = scan.objects.recall,

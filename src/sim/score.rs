@@ -2,7 +2,12 @@
 //! recall (match by class and centroid distance), duplicates, centroid error, and the
 //! scene-graph metrics of the paper (SGA: the graph exactly right; edge precision/recall).
 
-use super::scene::{ObjectKind, Relation as TrueRelation, Scene};
+use super::SimError;
+use super::render::{RenderBuffers, RenderMode, Renderer};
+use super::scene::{ObjectKind, ObjectTruth, Relation as TrueRelation, Scene};
+use super::trajectory::{camera_link_from_optical, d455_camera, downscaled};
+use crate::config::SimConfig;
+use crate::geometry::math::Iso3;
 use crate::geometry::math::Real;
 use crate::memory::graph_json::SceneGraphJson;
 use crate::memory::scene_graph::Relation;
@@ -12,13 +17,96 @@ use std::collections::{BTreeMap, BTreeSet};
 /// Default match distance between a mapped and a true centroid, metres (issue: 0.15 m).
 pub const MATCH_DISTANCE_M: Real = 0.15;
 
-/// A true object the map is expected to hold: visible, and not structure (floor, walls).
-pub fn expected_objects(scene: &Scene) -> Vec<super::scene::ObjectTruth> {
-    scene
-        .truth()
+/// Resolution divisor of the renders that find the observed surfaces.
+const OBSERVED_FACTOR: u32 = 2;
+/// Voxel edge of the ideal observed surface, metres (the map's default).
+const OBSERVED_VOXEL_M: Real = 0.01;
+
+/// The centroid of the surface of each object that the camera poses `map_from_camera_link`
+/// can see, voxelised at 1 cm: the centroid a perfect voxel map would have. The volumetric
+/// centroid of a cabinet lies inside it, where no camera sees anything; comparing a mapped
+/// centroid with it would fault the map for the laws of optics.
+pub fn observed_centroids(
+    scene: &Scene,
+    cfg: &SimConfig,
+    poses: &[Iso3],
+) -> Result<BTreeMap<u32, [Real; 3]>, SimError> {
+    let renderer = Renderer::new(scene)?;
+    let cam = downscaled(
+        &d455_camera(cfg.image_width, cfg.image_height, cfg.fx_px, cfg.fy_px),
+        OBSERVED_FACTOR,
+    );
+    let optical = camera_link_from_optical();
+    let mut buf = RenderBuffers::new();
+    let mut voxels: BTreeMap<u32, BTreeSet<[i32; 3]>> = BTreeMap::new();
+    for pose in poses {
+        let map_from_optical = pose * optical;
+        renderer.render(&cam, &map_from_optical, RenderMode::IdsOnly, &mut buf);
+        for v in 0..cam.height {
+            for u in 0..cam.width {
+                let i = (v * cam.width + u) as usize;
+                let id = buf.ids[i];
+                let Some(z) = buf.depth.get(u, v).filter(|_| id != 0) else {
+                    continue;
+                };
+                let p =
+                    map_from_optical.transform_point(&cam.back_project(u as Real, v as Real, z));
+                let key = [
+                    (p.x / OBSERVED_VOXEL_M).round() as i32,
+                    (p.y / OBSERVED_VOXEL_M).round() as i32,
+                    (p.z / OBSERVED_VOXEL_M).round() as i32,
+                ];
+                voxels.entry(id).or_default().insert(key);
+            }
+        }
+    }
+    Ok(voxels
         .into_iter()
-        .filter(|t| t.visible && !t.hidden && t.kind != ObjectKind::Structure)
-        .collect()
+        .map(|(id, keys)| {
+            let n = keys.len() as f64;
+            let mut sum = [0.0f64; 3];
+            for k in &keys {
+                for a in 0..3 {
+                    sum[a] += k[a] as f64;
+                }
+            }
+            let c = [0, 1, 2].map(|a| (sum[a] / n * OBSERVED_VOXEL_M as f64) as Real);
+            (id, c)
+        })
+        .collect())
+}
+
+/// The truth a map is scored against: the scene, and where each object's observed surface
+/// lies (from [`observed_centroids`]).
+#[derive(Clone, Debug)]
+pub struct Truth<'a> {
+    pub scene: &'a Scene,
+    pub observed: BTreeMap<u32, [Real; 3]>,
+}
+
+impl<'a> Truth<'a> {
+    /// A truth whose observed centroids are the volumetric ones (exact for tests that build
+    /// the map from the true shapes).
+    pub fn volumetric(scene: &'a Scene) -> Self {
+        Self {
+            scene,
+            observed: BTreeMap::new(),
+        }
+    }
+
+    /// The centroid matching uses for a true object.
+    pub fn centroid(&self, t: &ObjectTruth) -> [Real; 3] {
+        self.observed.get(&t.id).copied().unwrap_or(t.centroid)
+    }
+
+    /// A true object the map is expected to hold: visible, and not structure (floor, walls).
+    pub fn expected(&self) -> Vec<ObjectTruth> {
+        self.scene
+            .truth()
+            .into_iter()
+            .filter(|t| t.visible && !t.hidden && t.kind != ObjectKind::Structure)
+            .collect()
+    }
 }
 
 /// The one-to-one matching of mapped objects to true objects.
@@ -43,12 +131,12 @@ fn dist(a: &[Real; 3], b: &[Real; 3]) -> Real {
 
 /// Greedy one-to-one matching by class and centroid distance, nearest pairs first (ties by
 /// ids, so the result is deterministic).
-pub fn match_objects(map: &SceneGraphJson, scene: &Scene, max_distance_m: Real) -> Matching {
-    let truth = expected_objects(scene);
+pub fn match_objects(map: &SceneGraphJson, truth: &Truth<'_>, max_distance_m: Real) -> Matching {
+    let expected = truth.expected();
     let mut pairs: Vec<(Real, u32, u32)> = Vec::new();
     for m in &map.objects {
-        for t in truth.iter().filter(|t| t.class == m.class) {
-            let d = dist(&m.centroid, &t.centroid);
+        for t in expected.iter().filter(|t| t.class == m.class) {
+            let d = dist(&m.centroid, &truth.centroid(t));
             if d <= max_distance_m {
                 pairs.push((d, m.id, t.id));
             }
@@ -69,16 +157,16 @@ pub fn match_objects(map: &SceneGraphJson, scene: &Scene, max_distance_m: Real) 
         if out.map_to_true.contains_key(&m.id) {
             continue;
         }
-        let near_same_class = truth
+        let near_same_class = expected
             .iter()
-            .any(|t| t.class == m.class && dist(&m.centroid, &t.centroid) <= max_distance_m);
+            .any(|t| t.class == m.class && dist(&m.centroid, &truth.centroid(t)) <= max_distance_m);
         if near_same_class {
             out.duplicates.push(m.id);
         } else {
             out.false_positives.push(m.id);
         }
     }
-    out.missed = truth
+    out.missed = expected
         .iter()
         .map(|t| t.id)
         .filter(|id| !used_true.contains(id))
@@ -102,8 +190,8 @@ pub struct ObjectScores {
 }
 
 /// Scores a map's objects.
-pub fn score_objects(map: &SceneGraphJson, scene: &Scene, matching: &Matching) -> ObjectScores {
-    let expected = expected_objects(scene);
+pub fn score_objects(map: &SceneGraphJson, truth: &Truth<'_>, matching: &Matching) -> ObjectScores {
+    let expected = truth.expected();
     let matched = matching.map_to_true.len();
     let errors: Vec<Real> = matching.distances.values().copied().collect();
     let class_of_true: BTreeMap<u32, &str> =
@@ -162,8 +250,8 @@ fn relation_of(r: TrueRelation) -> Relation {
 
 /// The true edges among the expected objects (an edge to an unexpected parent is dropped:
 /// the map cannot hold it).
-pub fn true_edges(scene: &Scene) -> BTreeSet<TrueEdge> {
-    let expected = expected_objects(scene);
+pub fn true_edges(truth: &Truth<'_>) -> BTreeSet<TrueEdge> {
+    let expected = truth.expected();
     let ids: BTreeSet<u32> = expected.iter().map(|t| t.id).collect();
     expected
         .iter()
@@ -208,8 +296,8 @@ pub struct GraphScores {
 }
 
 /// Scores the graph of a map.
-pub fn score_graph(map: &SceneGraphJson, scene: &Scene, matching: &Matching) -> GraphScores {
-    let truth = true_edges(scene);
+pub fn score_graph(map: &SceneGraphJson, truth: &Truth<'_>, matching: &Matching) -> GraphScores {
+    let truth = true_edges(truth);
     let mapped = mapped_edges(map, matching);
     let correct = mapped.intersection(&truth).count();
     GraphScores {
