@@ -274,6 +274,9 @@ pub struct DbscanConfig {
     pub eps_max_m: f32,
     /// If the largest cluster has fewer points than this, keep all points instead.
     pub keep_all_below_points: usize,
+    /// Clusters whose box comes this close to the kept ones are kept too, metres (0 keeps
+    /// only the largest cluster, as DovSG; joints hidden by a table top split off its legs).
+    pub attach_distance_m: f32,
 }
 
 impl Default for DbscanConfig {
@@ -284,6 +287,7 @@ impl Default for DbscanConfig {
             eps_percentile: 0.95,
             eps_max_m: 0.1,
             keep_all_below_points: 5,
+            attach_distance_m: 0.05,
         }
     }
 }
@@ -299,6 +303,7 @@ impl DbscanConfig {
             ));
         }
         positive("dbscan.eps_max_m", self.eps_max_m)?;
+        in_range("dbscan.attach_distance_m", self.attach_distance_m, 0.0, 1.0)?;
         Ok(())
     }
 }

@@ -189,12 +189,16 @@ pub fn denoise(points: &[Point3], config: &DbscanConfig) -> Result<Denoised, Geo
     let eps = eps.min(config.eps_max_m as f64).max(MIN_EPS_M);
     let clustering = dbscan_with_tree(&tree, eps, config.min_points)?;
     match clustering.largest() {
-        Some((label, size)) if size >= config.keep_all_below_points => Ok(Denoised {
-            kept: clustering.members(label),
-            eps: Some(eps),
-            n_clusters: clustering.n_clusters,
-            kept_all: false,
-        }),
+        Some((label, size)) if size >= config.keep_all_below_points => {
+            let kept =
+                attach_near_clusters(points, &clustering, label, config.attach_distance_m as f64);
+            Ok(Denoised {
+                kept,
+                eps: Some(eps),
+                n_clusters: clustering.n_clusters,
+                kept_all: false,
+            })
+        }
         _ => Ok(Denoised {
             kept: finite,
             eps: Some(eps),
@@ -202,6 +206,57 @@ pub fn denoise(points: &[Point3], config: &DbscanConfig) -> Result<Denoised, Geo
             kept_all: true,
         }),
     }
+}
+
+/// The largest cluster plus every cluster whose box comes within `attach_m` of the boxes kept
+/// so far (repeatedly). DovSG keeps the largest cluster only (`attach_m = 0`); but a table
+/// seen from above splits into its top and its legs where the top's edge hides the joints,
+/// and dropping the legs makes the table float. Noise clusters (flying pixels, background
+/// seen through a mask's edge) lie far from the object and stay out. Indices ascending.
+fn attach_near_clusters(
+    points: &[Point3],
+    clustering: &Clustering,
+    largest: i32,
+    attach_m: f64,
+) -> Vec<usize> {
+    let n = clustering.n_clusters;
+    if attach_m <= 0.0 || n <= 1 {
+        return clustering.members(largest);
+    }
+    let mut lo = vec![[f64::INFINITY; 3]; n];
+    let mut hi = vec![[f64::NEG_INFINITY; 3]; n];
+    for (p, &l) in points.iter().zip(&clustering.labels) {
+        if l < 0 {
+            continue;
+        }
+        let l = l as usize;
+        for a in 0..3 {
+            lo[l][a] = lo[l][a].min(p[a] as f64);
+            hi[l][a] = hi[l][a].max(p[a] as f64);
+        }
+    }
+    let gap = |a: usize, b: usize| {
+        (0..3)
+            .map(|k| (lo[b][k] - hi[a][k]).max(lo[a][k] - hi[b][k]).max(0.0))
+            .fold(0.0, f64::max)
+    };
+    let mut keep = vec![false; n];
+    keep[largest as usize] = true;
+    loop {
+        let mut grew = false;
+        for c in 0..n {
+            if !keep[c] && (0..n).any(|k| keep[k] && gap(k, c) <= attach_m) {
+                keep[c] = true;
+                grew = true;
+            }
+        }
+        if !grew {
+            break;
+        }
+    }
+    (0..points.len())
+        .filter(|&i| clustering.labels[i] >= 0 && keep[clustering.labels[i] as usize])
+        .collect()
 }
 
 #[cfg(test)]
