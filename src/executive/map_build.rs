@@ -194,7 +194,7 @@ pub fn estimate_floor(
     let every = config.map.keyframe_every as usize;
     for (i, frame) in FrameSync::new(reader, config)?.enumerate() {
         let frame = frame?;
-        if i % every != 0 {
+        if !i.is_multiple_of(every) {
             continue;
         }
         floor_points(&frame, config, 4, false, &mut floor);
@@ -249,7 +249,7 @@ pub fn build_map(config: &Config, opts: &BuildOptions) -> Result<BuildReport, Ex
         bar.inc(1);
         let i = index;
         index += 1;
-        if i % every != 0 {
+        if !i.is_multiple_of(every) {
             continue;
         }
         last_stamp = frame.stamp_ns;
