@@ -584,6 +584,9 @@ pub struct UpdateConfig {
     /// Pixels of margin around a voxel's projected footprint searched for the observed depth
     /// (the visibility test: a voxel is contradicted only if every nearby pixel sees behind it).
     pub window_margin_px: u32,
+    /// A new object of the same class as a removed one takes back its id (it moved) when their
+    /// visual + text similarity (Eq. 6 without geometry, in [0, 1]) reaches this.
+    pub reidentify_similarity: f32,
 }
 
 impl Default for UpdateConfig {
@@ -597,6 +600,7 @@ impl Default for UpdateConfig {
             max_contradicted_fraction: 0.5,
             max_removed_fraction: 0.3,
             window_margin_px: 1,
+            reidentify_similarity: 0.9,
         }
     }
 }
@@ -635,6 +639,12 @@ impl UpdateConfig {
             1.0,
         )?;
         in_range("update.window_margin_px", self.window_margin_px, 0.0, 20.0)?;
+        in_range(
+            "update.reidentify_similarity",
+            self.reidentify_similarity,
+            0.0,
+            1.0,
+        )?;
         Ok(())
     }
 }

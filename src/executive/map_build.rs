@@ -303,7 +303,8 @@ pub fn build_map(config: &Config, opts: &BuildOptions) -> Result<BuildReport, Ex
             ),
         });
     }
-    let (map, mapping) = times.time("finish map", || builder.finish())?;
+    let finished = times.time("finish map", || builder.finish())?;
+    let (map, mapping) = (finished.map, finished.stats);
     let graph = times.time("scene graph", || {
         let keys = map.sorted_keys();
         SceneGraph::build(&map.graph_input(&keys), map.voxel_size, &config.scene_graph)

@@ -116,12 +116,14 @@ pub fn associate(
 
 /// Pairs of objects that the merge pass should fuse: their similarity (geometric part taken
 /// over the smaller object, so a fragment inside a larger object counts fully) exceeds
-/// `merge_similarity`, best pairs first. Each object appears in at most one pair per pass.
+/// `merge_similarity`, best pairs first. Each object appears in at most one pair per pass, and
+/// every pair has an object in `involving` (when given).
 pub fn merge_candidates(
     objects: &BTreeMap<u32, MapObject>,
     boxes: &BTreeMap<u32, KeyBox>,
     voxel_size: Real,
     cfg: &AssociationConfig,
+    involving: Option<&std::collections::BTreeSet<u32>>,
 ) -> Vec<(u32, u32, Similarity)> {
     let offsets = neighbour_offsets(cfg.delta_nn_m, voxel_size);
     let margin = (cfg.delta_nn_m / voxel_size).ceil() as i32;
@@ -129,6 +131,9 @@ pub fn merge_candidates(
     let mut pairs = Vec::new();
     for (i, a) in ids.iter().enumerate() {
         for b in &ids[i + 1..] {
+            if involving.is_some_and(|set| !set.contains(a) && !set.contains(b)) {
+                continue;
+            }
             let (Some(ba), Some(bb)) = (boxes.get(a), boxes.get(b)) else {
                 continue;
             };
@@ -269,7 +274,7 @@ mod tests {
             .iter()
             .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
             .collect();
-        let pairs = merge_candidates(&objects, &boxes, 0.01, &cfg);
+        let pairs = merge_candidates(&objects, &boxes, 0.01, &cfg, None);
         assert_eq!(
             pairs.len(),
             1,

@@ -62,12 +62,24 @@ impl ObjectMap {
 
     /// Merge pass: repeatedly fuses the most similar pairs above `merge_similarity` until none
     /// is left. The object with more detections survives and keeps its id (ties: lower id).
-    /// Returns how many merges were made.
-    pub fn merge_pass(&mut self, cfg: &AssociationConfig) -> usize {
-        let mut merges = 0;
+    /// Only pairs with at least one object in `involving` are considered (what a build or an
+    /// update touched). Returns the merges made as (survivor, absorbed) ids.
+    pub fn merge_pass(
+        &mut self,
+        cfg: &AssociationConfig,
+        involving: &BTreeSet<u32>,
+    ) -> Vec<(u32, u32)> {
+        let mut merges = Vec::new();
+        let mut involving = involving.clone();
         loop {
             let boxes = self.boxes();
-            let pairs = merge_candidates(&self.objects, &boxes, self.voxel_size, cfg);
+            let pairs = merge_candidates(
+                &self.objects,
+                &boxes,
+                self.voxel_size,
+                cfg,
+                Some(&involving),
+            );
             if pairs.is_empty() {
                 return merges;
             }
@@ -84,7 +96,8 @@ impl ObjectMap {
                     && let Some(k) = self.objects.get_mut(&keep)
                 {
                     k.fuse(&g);
-                    merges += 1;
+                    merges.push((keep, gone));
+                    involving.insert(keep);
                 }
             }
         }
@@ -111,8 +124,8 @@ impl ObjectMap {
     /// observed it most often, then the more confident object, then the lower id. (The
     /// original code looked the winner up with an index into a filtered list, so a voxel
     /// could go to the wrong object; here the decision is made per voxel over the claimants
-    /// themselves.) Returns how many voxels changed hands.
-    pub fn resolve_shared_voxels(&mut self, part_classes: &[String]) -> usize {
+    /// themselves.) Returns how many voxels changed hands and which objects lost some.
+    pub fn resolve_shared_voxels(&mut self, part_classes: &[String]) -> (usize, BTreeSet<u32>) {
         let mut claims: BTreeMap<VoxelKey, Vec<(u32, u32, Real)>> = BTreeMap::new();
         for (id, o) in &self.objects {
             if part_classes.iter().any(|c| c == &o.class) {
@@ -137,6 +150,7 @@ impl ObjectMap {
             }
         }
         let mut moved = 0;
+        let ids: BTreeSet<u32> = losers.keys().copied().collect();
         for (id, keys) in losers {
             if let Some(o) = self.objects.get_mut(&id) {
                 for k in keys {
@@ -145,7 +159,7 @@ impl ObjectMap {
                 }
             }
         }
-        moved
+        (moved, ids)
     }
 
     /// Sorted voxel keys per object, for the scene graph.
@@ -230,8 +244,9 @@ mod tests {
         let b = m.insert_new(obj("mug", &[[5, 0, 0], [4, 0, 0]], 3, 5, 0.8));
         let c = m.insert_new(obj("book", &[[5, 0, 0], [7, 0, 0]], 7, 5, 0.3));
         let h = m.insert_new(obj("handle", &[[5, 0, 0]], 99, 5, 0.9));
-        let moved = m.resolve_shared_voxels(&["handle".to_string()]);
+        let (moved, losers) = m.resolve_shared_voxels(&["handle".to_string()]);
         assert_eq!(moved, 2);
+        assert_eq!(losers, [a, b].into_iter().collect());
         assert!(!m.objects[&a].voxels.contains_key(&[5, 0, 0]));
         assert!(!m.objects[&b].voxels.contains_key(&[5, 0, 0]));
         assert!(m.objects[&c].voxels.contains_key(&[5, 0, 0]));
@@ -273,8 +288,10 @@ mod tests {
         let a = m.insert_new(obj("mug", &big[..10], 1, 2, 0.5));
         let b = m.insert_new(obj("mug", &big, 1, 6, 0.5));
         let c = m.insert_new(obj("mug", &big[20..], 1, 1, 0.5));
-        let merges = m.merge_pass(&AssociationConfig::default());
-        assert_eq!(merges, 2);
+        let all: BTreeSet<u32> = m.objects.keys().copied().collect();
+        let merges = m.merge_pass(&AssociationConfig::default(), &all);
+        assert_eq!(merges.len(), 2);
+        assert!(merges.iter().all(|(keep, _)| *keep == b));
         assert_eq!(m.objects.keys().copied().collect::<Vec<_>>(), vec![b]);
         assert_eq!(m.objects[&b].n_detections, 9);
         assert!(!m.objects.contains_key(&a) && !m.objects.contains_key(&c));

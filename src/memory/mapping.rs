@@ -75,6 +75,17 @@ pub struct MapBuilder<'c> {
     /// Objects that existed before this builder started (an update): the end-of-build
     /// filters spare them.
     protected: std::collections::BTreeSet<u32>,
+    /// Objects that received or lost voxels here (fused into, created, merged, denoised).
+    touched: std::collections::BTreeSet<u32>,
+}
+
+/// What a finished builder hands back.
+#[derive(Clone, Debug)]
+pub struct Finished {
+    pub map: ObjectMap,
+    pub stats: MappingStats,
+    /// Ids of the objects whose content the builder changed (existing ones included).
+    pub touched: std::collections::BTreeSet<u32>,
 }
 
 impl<'c> MapBuilder<'c> {
@@ -86,6 +97,7 @@ impl<'c> MapBuilder<'c> {
             stats: MappingStats::default(),
             min_detections: config.association.min_detections,
             protected: Default::default(),
+            touched: Default::default(),
         }
     }
 
@@ -99,6 +111,7 @@ impl<'c> MapBuilder<'c> {
             stats: MappingStats::default(),
             min_detections: config.update.min_detections,
             protected,
+            touched: Default::default(),
         }
     }
 
@@ -154,10 +167,12 @@ impl<'c> MapBuilder<'c> {
             match m.and_then(|(id, _)| self.map.objects.get_mut(&id)) {
                 Some(obj) => {
                     obj.fuse(&cand);
+                    self.touched.insert(obj.id);
                     self.stats.detections.associated += 1;
                 }
                 None => {
-                    self.map.insert_new(cand);
+                    let id = self.map.insert_new(cand);
+                    self.touched.insert(id);
                     self.stats.detections.new_objects += 1;
                 }
             }
@@ -168,21 +183,35 @@ impl<'c> MapBuilder<'c> {
             self.denoise_objects()?;
         }
         if k.is_multiple_of(self.config.association.merge_every_keyframes) {
-            self.stats.merges += self.map.merge_pass(&self.config.association);
+            self.merge();
         }
         Ok(())
     }
 
-    /// Re-runs DBSCAN on every object's voxel centres and keeps the largest cluster, removing
-    /// fragments that joined by mistake.
+    fn merge(&mut self) {
+        let merges = self.map.merge_pass(&self.config.association, &self.touched);
+        self.stats.merges += merges.len();
+        for (keep, gone) in merges {
+            self.touched.insert(keep);
+            self.touched.remove(&gone);
+        }
+    }
+
+    /// Re-runs DBSCAN on the voxel centres of every object this builder touched and keeps the
+    /// largest cluster (and those attached to it), removing fragments that joined by mistake.
     fn denoise_objects(&mut self) -> Result<(), MappingError> {
         let s = self.map.voxel_size;
         for obj in self.map.objects.values_mut() {
+            // Only what this builder changed: an update must leave unseen objects alone.
+            if !self.touched.contains(&obj.id) {
+                continue;
+            }
             let keys: Vec<_> = obj.voxels.keys().copied().collect();
             let centres: Vec<Point3> = obj.centres(s).collect();
             let kept = denoise(&centres, &self.config.dbscan)?;
             if kept.kept.len() < keys.len() {
                 self.stats.denoised_voxels_removed += keys.len() - kept.kept.len();
+                self.touched.insert(obj.id);
                 let keep: std::collections::BTreeSet<usize> = kept.kept.into_iter().collect();
                 for (i, k) in keys.iter().enumerate() {
                     if !keep.contains(&i) {
@@ -196,9 +225,9 @@ impl<'c> MapBuilder<'c> {
 
     /// End of the scan (or of an update's frames): a denoise and merge pass, the filters, and
     /// one owner per voxel. Objects the builder resumed with are never filtered out here.
-    pub fn finish(mut self) -> Result<(ObjectMap, MappingStats), MappingError> {
+    pub fn finish(mut self) -> Result<Finished, MappingError> {
         self.denoise_objects()?;
-        self.stats.merges += self.map.merge_pass(&self.config.association);
+        self.merge();
         let assoc = &self.config.association;
         let protected = std::mem::take(&mut self.protected);
         let mut kept_old: BTreeMap<u32, MapObject> = BTreeMap::new();
@@ -209,15 +238,23 @@ impl<'c> MapBuilder<'c> {
         }
         let counts = self.map.filter(assoc.min_voxels, self.min_detections);
         self.map.objects.extend(kept_old);
-        self.stats.shared_voxels_resolved = self
+        let (moved, losers) = self
             .map
             .resolve_shared_voxels(&self.config.scene_graph.part_classes);
+        self.stats.shared_voxels_resolved = moved;
+        self.touched.extend(losers);
         let after = self.map.filter(assoc.min_voxels, 0);
         self.stats.filtered = FilterCounts {
             too_few_voxels: counts.too_few_voxels + after.too_few_voxels,
             too_few_detections: counts.too_few_detections,
         };
-        Ok((self.map, self.stats))
+        let alive: std::collections::BTreeSet<u32> = self.map.objects.keys().copied().collect();
+        self.touched.retain(|id| alive.contains(id));
+        Ok(Finished {
+            map: self.map,
+            stats: self.stats,
+            touched: self.touched,
+        })
     }
 }
 

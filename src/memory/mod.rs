@@ -11,3 +11,4 @@ pub mod object;
 pub mod obsolete;
 pub mod scene_graph;
 pub mod store;
+pub mod update;

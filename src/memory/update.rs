@@ -1,0 +1,246 @@
+//! Dynamic scene adaptation (paper III-D): a set of new posed frames updates the map locally:
+//! obsolete voxels go (Eq. 8-12), objects that lost most of their voxels are removed, the
+//! frames are integrated with the scan's pipeline, objects that moved get their old id back,
+//! and only the affected sub-graph is recomputed.
+//!
+//! Everything enters through [`update_map`] with frames whose poses are already known (tf in
+//! a bag today; relocalisation goes in front of this one function later).
+
+use super::map::ObjectMap;
+use super::mapping::{KeyframeInput, MapBuilder, MappingError, MappingStats};
+use super::object::{MapObject, normalized_cosine};
+use super::obsolete::{StoredVoxel, View, find_obsolete};
+use super::scene_graph::SceneGraph;
+use crate::config::Config;
+use crate::geometry::math::Real;
+use serde::Serialize;
+use std::collections::{BTreeMap, BTreeSet};
+
+/// Why an update was refused (each can be overridden with `force`).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum UpdateRefusal {
+    #[error("the new frames see none of the mapped space (wrong home, or a wrong pose?)")]
+    SeesNothing,
+    #[error(
+        "the new depth contradicts {percent:.0} % of the mapped surfaces it sees (limit {limit:.0} %): a wrong pose or another home, not a change"
+    )]
+    Contradicts { percent: Real, limit: Real },
+    #[error("the update would remove {percent:.0} % of the map's voxels (limit {limit:.0} %)")]
+    RemovesTooMuch { percent: Real, limit: Real },
+}
+
+/// Why an update failed.
+#[derive(Debug, thiserror::Error)]
+pub enum UpdateError {
+    #[error("update refused: {0} (use --force to apply it anyway)")]
+    Refused(UpdateRefusal),
+    #[error(transparent)]
+    Mapping(#[from] MappingError),
+}
+
+/// What an update did.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct UpdateReport {
+    pub frames: usize,
+    /// Stored voxels the new views saw (confirmed or contradicted).
+    pub visible_voxels: usize,
+    /// Stored voxels found obsolete.
+    pub obsolete_voxels: usize,
+    pub contradicted_fraction: Real,
+    /// Objects removed because they lost more than `update.remove_object_fraction`.
+    pub removed: Vec<u32>,
+    /// Objects that lost some voxels and stay.
+    pub trimmed: Vec<u32>,
+    /// New objects that took back the id of a removed object (moved objects).
+    pub reidentified: Vec<u32>,
+    /// Objects that did not exist before.
+    pub added: Vec<u32>,
+    /// Objects whose edges were recomputed.
+    pub affected: Vec<u32>,
+    /// Children whose edge changed.
+    pub changed_edges: Vec<u32>,
+    pub mapping: MappingStats,
+    /// A guard that was overridden with `force`.
+    pub forced: Option<String>,
+}
+
+/// Applies new frames to a map and its graph. On refusal nothing is changed (the caller still
+/// holds the old map: this function takes its inputs by reference).
+pub fn update_map(
+    map: &ObjectMap,
+    graph: &SceneGraph,
+    frames: &[KeyframeInput<'_>],
+    config: &Config,
+    force: bool,
+) -> Result<(ObjectMap, SceneGraph, UpdateReport), UpdateError> {
+    let ucfg = &config.update;
+    let s = map.voxel_size;
+    let mut report = UpdateReport {
+        frames: frames.len(),
+        ..UpdateReport::default()
+    };
+    // Eq. 8-12 over every stored voxel and every new view.
+    let views: Vec<View<'_>> = frames
+        .iter()
+        .map(|f| View {
+            camera: f.camera,
+            map_from_camera: f.map_from_camera,
+            depth: f.depth,
+            rgb: f.rgb,
+        })
+        .collect();
+    let voxels = map.objects.values().flat_map(|o| {
+        o.voxels.iter().map(move |(k, v)| StoredVoxel {
+            object: o.id,
+            key: *k,
+            color: v.color(),
+        })
+    });
+    let obsolete = find_obsolete(voxels, &views, s, ucfg);
+    report.visible_voxels = obsolete.visible_voxels();
+    report.obsolete_voxels = obsolete.obsolete_voxels();
+    report.contradicted_fraction = obsolete.contradicted_fraction();
+    let mut forced = Vec::new();
+    let mut refuse = |r: UpdateRefusal| -> Result<(), UpdateError> {
+        if force {
+            forced.push(r.to_string());
+            Ok(())
+        } else {
+            Err(UpdateError::Refused(r))
+        }
+    };
+    if !map.objects.is_empty() && report.visible_voxels == 0 {
+        refuse(UpdateRefusal::SeesNothing)?;
+    }
+    if report.contradicted_fraction > ucfg.max_contradicted_fraction {
+        refuse(UpdateRefusal::Contradicts {
+            percent: 100.0 * report.contradicted_fraction,
+            limit: 100.0 * ucfg.max_contradicted_fraction,
+        })?;
+    }
+    // Which objects go, which lose voxels.
+    let mut next = map.clone();
+    let mut removed_objects: BTreeMap<u32, MapObject> = BTreeMap::new();
+    let mut removed_voxels = 0usize;
+    for (id, keys) in &obsolete.obsolete {
+        let Some(obj) = next.objects.get_mut(id) else {
+            continue;
+        };
+        let total = obj.voxels.len().max(1);
+        if keys.len() as Real / total as Real > ucfg.remove_object_fraction {
+            removed_voxels += obj.voxels.len();
+            if let Some(o) = next.objects.remove(id) {
+                removed_objects.insert(*id, o);
+            }
+        } else {
+            removed_voxels += keys.len();
+            for k in keys {
+                obj.voxels.remove(k);
+            }
+            report.trimmed.push(*id);
+        }
+    }
+    let total_voxels = map.voxel_count().max(1);
+    let removed_share = removed_voxels as Real / total_voxels as Real;
+    if removed_share > ucfg.max_removed_fraction {
+        refuse(UpdateRefusal::RemovesTooMuch {
+            percent: 100.0 * removed_share,
+            limit: 100.0 * ucfg.max_removed_fraction,
+        })?;
+    }
+    report.forced = (!forced.is_empty()).then(|| forced.join("; "));
+    report.removed = removed_objects.keys().copied().collect();
+
+    // Integrate the new frames with the scan's pipeline.
+    let first_new_id = next.next_id;
+    let mut builder = MapBuilder::resume(config, next);
+    for f in frames {
+        builder.integrate(f)?;
+    }
+    let finished = builder.finish()?;
+    let mut next = finished.map;
+    report.mapping = finished.stats;
+
+    // Moved objects: a new object that looks like a removed one of the same class takes its id.
+    let reid = reidentify(&mut next, &removed_objects, first_new_id, config);
+    let new_ids: BTreeSet<u32> = next
+        .objects
+        .keys()
+        .copied()
+        .filter(|id| !map.objects.contains_key(id))
+        .collect();
+    report.added = new_ids.iter().copied().collect();
+    report.reidentified = reid.iter().copied().collect();
+    report.removed.retain(|id| !reid.contains(id));
+
+    // The affected sub-graph: changed, removed and new objects, their parents, those parents'
+    // children, and the changed objects' own children.
+    let mut changed: BTreeSet<u32> = finished.touched.iter().copied().collect();
+    changed.extend(report.trimmed.iter().copied());
+    changed.extend(removed_objects.keys().copied());
+    changed.extend(new_ids.iter().copied());
+    changed.extend(reid.iter().copied());
+    // Objects whose content differs from before (voxel ownership, merges) are changed too.
+    for (id, o) in &next.objects {
+        if map.objects.get(id) != Some(o) {
+            changed.insert(*id);
+        }
+    }
+    let mut affected = changed.clone();
+    for id in &changed {
+        if let Some(p) = graph.edges.get(id).and_then(|e| e.parent) {
+            affected.insert(p);
+            affected.extend(graph.children_of(Some(p)));
+        }
+        affected.extend(graph.children_of(Some(*id)));
+    }
+    let mut next_graph = graph.clone();
+    let keys = next.sorted_keys();
+    let changed_edges =
+        next_graph.recompute(&next.graph_input(&keys), &affected, s, &config.scene_graph);
+    report.affected = affected.into_iter().collect();
+    report.changed_edges = changed_edges.into_iter().collect();
+    Ok((next, next_graph, report))
+}
+
+/// Gives removed objects' ids to new objects (ids >= `first_new_id`) of the same class that
+/// look alike (visual + text similarity, Eq. 4-5 weighted as in Eq. 6 without geometry),
+/// best pairs first. Returns the ids handed back.
+fn reidentify(
+    map: &mut ObjectMap,
+    removed: &BTreeMap<u32, MapObject>,
+    first_new_id: u32,
+    config: &Config,
+) -> BTreeSet<u32> {
+    let a = &config.association;
+    let wsum = (a.w_vis + a.w_text).max(1e-6);
+    let mut pairs: Vec<(Real, u32, u32)> = Vec::new();
+    for (new_id, obj) in map.objects.range(first_new_id..) {
+        for (old_id, old) in removed.iter().filter(|(_, o)| o.class == obj.class) {
+            let sim = (a.w_vis * normalized_cosine(&obj.image_feature, &old.image_feature)
+                + a.w_text * normalized_cosine(&obj.text_feature, &old.text_feature))
+                / wsum;
+            if sim >= config.update.reidentify_similarity {
+                pairs.push((sim, *new_id, *old_id));
+            }
+        }
+    }
+    pairs.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
+    let (mut used_new, mut used_old) = (BTreeSet::new(), BTreeSet::new());
+    for (_, new_id, old_id) in pairs {
+        if used_new.contains(&new_id) || used_old.contains(&old_id) {
+            continue;
+        }
+        if let Some(mut obj) = map.objects.remove(&new_id) {
+            obj.id = old_id;
+            map.objects.insert(old_id, obj);
+            used_new.insert(new_id);
+            used_old.insert(old_id);
+        }
+    }
+    used_old
+}
+
+#[cfg(test)]
+#[path = "update_tests.rs"]
+mod tests;
