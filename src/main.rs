@@ -98,6 +98,9 @@ struct EvalArgs {
     /// Noise kinds: none, all, or a list of depth,labels,pose.
     #[arg(long, default_value = "none")]
     noise: String,
+    /// Change levels to apply and score (in order; each builds on the previous ones).
+    #[arg(long, default_value = "minor,appearance,shift")]
+    levels: String,
     /// Scratch folder for the bags and memories.
     #[arg(long, default_value = "eval-work")]
     work: PathBuf,
@@ -150,6 +153,43 @@ struct SynthArgs {
 enum MapCommand {
     /// Build the memory of a home from a scan bag.
     Build(MapBuildArgs),
+    /// Apply new observations (a bag) to the memory as a new version.
+    Update(MapUpdateArgs),
+    /// Make an earlier version current again (as a new version; history is kept).
+    Rollback(MapRollbackArgs),
+}
+
+#[derive(Args, Debug)]
+struct MapUpdateArgs {
+    /// The observation bag (.mcap).
+    #[arg(long)]
+    bag: PathBuf,
+    /// The memory folder.
+    #[arg(long)]
+    memory: PathBuf,
+    /// Exact class-name text features instead of the text model.
+    #[arg(long)]
+    offline: bool,
+    /// Apply even when a guard refuses (frames that see nothing mapped, depth contradicting
+    /// most of what they see, or too much of the map removed).
+    #[arg(long)]
+    force: bool,
+    /// No progress bars.
+    #[arg(long)]
+    quiet: bool,
+    /// Print the summary as one JSON document.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct MapRollbackArgs {
+    /// The memory folder.
+    #[arg(long)]
+    memory: PathBuf,
+    /// The version to return to.
+    #[arg(long)]
+    to: u32,
 }
 
 #[derive(Args, Debug)]
@@ -295,6 +335,23 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let config = load_config(&cli.config)?;
             map_build(&args, &config)
         }
+        Command::Map(MapCommand::Update(args)) => {
+            let config = load_config(&cli.config)?;
+            map_update(&args, &config)
+        }
+        Command::Map(MapCommand::Rollback(args)) => {
+            let version = dovsg::executive::map_update::rollback_memory(&args.memory, args.to)
+                .map_err(|e| {
+                    exec_failure(e, format!("map rollback of {}", args.memory.display()))
+                })?;
+            println!(
+                "memory {}: version {} is now current (a copy of version {})",
+                args.memory.display(),
+                version,
+                args.to
+            );
+            Ok(())
+        }
         Command::Graph(args) => graph(&args),
         Command::Eval(args) => {
             let config = load_config(&cli.config)?;
@@ -360,9 +417,27 @@ fn eval(args: &EvalArgs, config: &Config) -> Result<(), Failure> {
     let noise = NoiseSelection::parse(&args.noise)
         .with_context(|| format!("--noise {}", args.noise))
         .map_err(Failure::input)?;
+    let mut levels = Vec::new();
+    for name in args
+        .levels
+        .split(',')
+        .map(str::trim)
+        .filter(|n| !n.is_empty())
+    {
+        let level = dovsg::sim::ChangeLevel::ALL
+            .into_iter()
+            .find(|l| l.name() == name)
+            .ok_or_else(|| {
+                Failure::input(anyhow::anyhow!(
+                    "--levels: unknown level {name:?} (minor, appearance, shift, removal)"
+                ))
+            })?;
+        levels.push(level);
+    }
     let opts = dovsg::executive::eval::EvalOptions {
         seeds,
         noise,
+        levels,
         work: args.work.clone(),
         frames: args.frames,
         offline: args.offline,
@@ -377,35 +452,10 @@ fn eval(args: &EvalArgs, config: &Config) -> Result<(), Failure> {
         )
         .with_context(|| format!("write {}", path.display()))?;
     }
-    println!("noise: {}", report.noise);
-    println!(
-        "{:>5} {:>8} {:>8} {:>6} {:>6} {:>9} {:>6} {:>6}  missed / extra",
-        "seed", "recall", "prec", "dups", "objs", "err_cm", "SGA", "edgeR"
-    );
-    for s in &report.seeds {
-        let o = &s.scan.objects;
-        println!(
-            "{:>5} {:>8.3} {:>8.3} {:>6} {:>6} {:>9.1} {:>6} {:>6.3}  {:?} / {:?}",
-            s.seed,
-            o.recall,
-            o.precision,
-            o.duplicates,
-            o.mapped,
-            o.mean_centroid_error_m * 100.0,
-            s.scan.graph.sga,
-            s.scan.graph.edge_recall,
-            o.missed_classes,
-            o.false_positive_classes
-        );
-    }
-    println!(
-        "mean recall {:.3}, mean precision {:.3}, duplicates {}",
-        report.mean_scan_recall, report.mean_scan_precision, report.total_duplicates
-    );
+    print!("{}", report.to_text());
     Ok(())
 }
 
-/// Maps an executive error to the exit code its cause calls for.
 fn exec_failure(e: ExecError, context: String) -> Failure {
     let bad_input = e.is_bad_input();
     let e = anyhow::Error::new(e).context(context);
@@ -503,6 +553,49 @@ fn map_build(args: &MapBuildArgs, config: &Config) -> Result<(), Failure> {
         report.store_bytes as f64 / 1e6,
         report.keyframes_bytes as f64 / 1e6
     );
+    Ok(())
+}
+
+fn map_update(args: &MapUpdateArgs, config: &Config) -> Result<(), Failure> {
+    let opts = dovsg::executive::map_update::UpdateOptions {
+        bag: args.bag.clone(),
+        memory: args.memory.clone(),
+        offline: args.offline,
+        quiet: args.quiet,
+        force: args.force,
+    };
+    let s = dovsg::executive::map_update::update_memory(config, &opts)
+        .map_err(|e| exec_failure(e, format!("map update from {}", args.bag.display())))?;
+    if args.json {
+        return print_json(&s);
+    }
+    let u = &s.update;
+    println!(
+        "memory {}: version {} -> {}",
+        s.memory, s.from_version, s.version
+    );
+    println!(
+        "frames: {}, stored voxels seen: {}, obsolete: {} ({:.1} % of those seen)",
+        u.frames,
+        u.visible_voxels,
+        u.obsolete_voxels,
+        100.0 * u.contradicted_fraction
+    );
+    println!(
+        "objects: removed {:?}, trimmed {:?}, moved (re-identified) {:?}, added {:?}",
+        u.removed, u.trimmed, u.reidentified, u.added
+    );
+    println!(
+        "edges recomputed for {} objects, changed for {:?}",
+        u.affected.len(),
+        u.changed_edges
+    );
+    if let Some(f) = &u.forced {
+        println!("forced past: {f}");
+    }
+    for (stage, t) in &s.stage_seconds.0 {
+        println!("  {stage:>16}: {t:.2} s");
+    }
     Ok(())
 }
 

@@ -2,6 +2,7 @@
 //! level's observations, and score every step against the home's ground truth.
 
 use super::map_build::{BuildOptions, build_map};
+use super::map_update::{UpdateOptions, update_memory};
 use super::synth::{SynthOptions, synth};
 use super::{ExecError, StageTimes};
 use crate::bag::Compression;
@@ -9,11 +10,12 @@ use crate::config::Config;
 use crate::geometry::math::Real;
 use crate::memory::graph_json::SceneGraphJson;
 use crate::memory::store::Store;
+use crate::sim::ChangeLevel;
 use crate::sim::NoiseSelection;
 use crate::sim::scene::Scene;
 use crate::sim::score::{
-    GraphScores, MATCH_DISTANCE_M, ObjectScores, Truth, match_objects, observed_centroids,
-    score_graph, score_objects,
+    ChangeScores, GraphScores, MATCH_DISTANCE_M, Matching, ObjectScores, Truth, match_objects,
+    observed_centroids, score_changes, score_graph, score_objects,
 };
 use crate::sim::trajectory::scan_loop;
 use serde::Serialize;
@@ -24,6 +26,9 @@ use std::path::{Path, PathBuf};
 pub struct EvalOptions {
     pub seeds: Vec<u64>,
     pub noise: NoiseSelection,
+    /// Levels scored; every level up to the last one given is applied (they build on each
+    /// other), the others are applied without being scored.
+    pub levels: Vec<ChangeLevel>,
     /// Scratch folder for bags and memories (one sub-folder per seed).
     pub work: PathBuf,
     pub frames: Option<u32>,
@@ -38,12 +43,43 @@ pub struct StepScores {
     pub graph: GraphScores,
 }
 
+/// One level of one seed.
+#[derive(Clone, Debug, Serialize)]
+pub struct LevelResult {
+    pub level: String,
+    pub scores: StepScores,
+    pub changes: ChangeScores,
+    pub update_seconds: f64,
+    /// The update was refused by a guard (and the memory kept).
+    pub refused: Option<String>,
+    pub removed: usize,
+    pub added: usize,
+    pub reidentified: usize,
+}
+
 /// One seed's results.
 #[derive(Clone, Debug, Serialize)]
 pub struct SeedResult {
     pub seed: u64,
     pub scan: StepScores,
     pub build_seconds: f64,
+    pub levels: Vec<LevelResult>,
+}
+
+/// Per-level aggregate over seeds.
+#[derive(Clone, Debug, Serialize)]
+pub struct LevelSummary {
+    pub level: String,
+    pub seeds: usize,
+    /// Pooled SCDA: correct changes / all changes, all seeds together.
+    pub scda: Real,
+    /// Share of seeds whose updated graph is exactly right.
+    pub sga: Real,
+    pub object_recall: Real,
+    pub object_precision: Real,
+    pub edge_precision: Real,
+    pub edge_recall: Real,
+    pub mean_update_seconds: f64,
 }
 
 /// The whole evaluation.
@@ -51,9 +87,13 @@ pub struct SeedResult {
 pub struct EvalReport {
     pub noise: String,
     pub seeds: Vec<SeedResult>,
-    pub mean_scan_recall: Real,
-    pub mean_scan_precision: Real,
-    pub total_duplicates: usize,
+    pub scan_recall: Real,
+    pub scan_precision: Real,
+    pub scan_duplicates: usize,
+    pub scan_sga: Real,
+    pub scan_edge_precision: Real,
+    pub scan_edge_recall: Real,
+    pub levels: Vec<LevelSummary>,
 }
 
 fn read_scene(path: &Path) -> Result<Scene, ExecError> {
@@ -68,7 +108,7 @@ fn read_scene(path: &Path) -> Result<Scene, ExecError> {
 pub fn score_memory(
     memory: &Path,
     truth: &Truth<'_>,
-) -> Result<(SceneGraphJson, StepScores), ExecError> {
+) -> Result<(SceneGraphJson, Matching, StepScores), ExecError> {
     let store = Store::open(memory)?;
     let (map, graph) = store.load(None)?;
     let doc = SceneGraphJson::new(store.head()?.unwrap_or(0), 0, &map, &graph);
@@ -77,7 +117,7 @@ pub fn score_memory(
         objects: score_objects(&doc, truth, &matching),
         graph: score_graph(&doc, truth, &matching),
     };
-    Ok((doc, scores))
+    Ok((doc, matching, scores))
 }
 
 fn noise_name(n: &NoiseSelection) -> String {
@@ -98,68 +138,280 @@ fn noise_name(n: &NoiseSelection) -> String {
     }
 }
 
+fn mean(values: impl Iterator<Item = Real>) -> Real {
+    let v: Vec<Real> = values.collect();
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().sum::<Real>() / v.len() as Real
+    }
+}
+
+/// One seed: synthesise, build, score the scan, then apply and score each level.
+pub fn evaluate_seed(
+    config: &Config,
+    opts: &EvalOptions,
+    seed: u64,
+) -> Result<SeedResult, ExecError> {
+    let dir = opts.work.join(format!("seed-{seed}"));
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).map_err(|source| ExecError::Write {
+            path: dir.clone(),
+            source,
+        })?;
+    }
+    synth(
+        config,
+        &SynthOptions {
+            seed,
+            out: dir.clone(),
+            frames: opts.frames,
+            noise: opts.noise,
+            compression: Compression::Lz4,
+            quiet: opts.quiet,
+        },
+    )?;
+    let cfg = super::synth::sim_config(config, opts.frames);
+    let plan = crate::sim::record::plan(seed, &cfg)?;
+    let memory = dir.join("memory");
+    let mut times = StageTimes::default();
+    times.time("build", || {
+        build_map(
+            config,
+            &BuildOptions {
+                bag: dir.join("scan.mcap"),
+                memory: memory.clone(),
+                offline: opts.offline,
+                quiet: opts.quiet,
+            },
+        )
+    })?;
+    let scene = read_scene(&dir.join("scene.json"))?;
+    let scan_poses = scan_loop(&scene.room, cfg.scan_frames as usize);
+    let truth = Truth {
+        scene: &scene,
+        observed: observed_centroids(&scene, &cfg, &scan_poses)?,
+    };
+    let (_, _, scan) = score_memory(&memory, &truth)?;
+    let last = opts
+        .levels
+        .iter()
+        .filter_map(|l| ChangeLevel::ALL.iter().position(|x| x == l))
+        .max();
+    let mut levels = Vec::new();
+    for lv in plan.levels.iter().take(last.map_or(0, |i| i + 1)) {
+        let name = lv.level.name();
+        let mut t = StageTimes::default();
+        let outcome = t.time("update", || {
+            update_memory(
+                config,
+                &UpdateOptions {
+                    bag: dir.join(name).join("obs.mcap"),
+                    memory: memory.clone(),
+                    offline: opts.offline,
+                    quiet: opts.quiet,
+                    force: false,
+                },
+            )
+        });
+        let (refused, removed, added, reidentified) = match outcome {
+            Ok(s) => (
+                None,
+                s.update.removed.len(),
+                s.update.added.len(),
+                s.update.reidentified.len(),
+            ),
+            Err(ExecError::Update(e)) => (Some(e.to_string()), 0, 0, 0),
+            Err(e) => return Err(e),
+        };
+        if !opts.levels.contains(&lv.level) {
+            continue;
+        }
+        let mut poses = scan_poses.clone();
+        poses.extend(lv.views.iter().map(|v| v.map_from_camera_link));
+        let truth = Truth {
+            scene: &lv.scene,
+            observed: observed_centroids(&lv.scene, &cfg, &poses)?,
+        };
+        let (doc, matching, scores) = score_memory(&memory, &truth)?;
+        let changes = score_changes(&doc, &matching, &lv.changes, MATCH_DISTANCE_M);
+        tracing::info!(
+            seed,
+            level = name,
+            scda = changes.scda,
+            sga = scores.graph.sga,
+            "level scored"
+        );
+        levels.push(LevelResult {
+            level: name.to_string(),
+            scores,
+            changes,
+            update_seconds: t.0.first().map(|x| x.1).unwrap_or(0.0),
+            refused,
+            removed,
+            added,
+            reidentified,
+        });
+    }
+    tracing::info!(
+        seed,
+        recall = scan.objects.recall,
+        precision = scan.objects.precision,
+        "scan scored"
+    );
+    Ok(SeedResult {
+        seed,
+        scan,
+        build_seconds: times.0.first().map(|t| t.1).unwrap_or(0.0),
+        levels,
+    })
+}
+
 /// Runs the evaluation over all seeds.
 pub fn evaluate(config: &Config, opts: &EvalOptions) -> Result<EvalReport, ExecError> {
     let mut seeds = Vec::new();
     for &seed in &opts.seeds {
-        let dir = opts.work.join(format!("seed-{seed}"));
-        if dir.exists() {
-            std::fs::remove_dir_all(&dir).map_err(|source| ExecError::Write {
-                path: dir.clone(),
-                source,
-            })?;
-        }
-        synth(
-            config,
-            &SynthOptions {
-                seed,
-                out: dir.clone(),
-                frames: opts.frames,
-                noise: opts.noise,
-                compression: Compression::Lz4,
-                quiet: opts.quiet,
+        seeds.push(evaluate_seed(config, opts, seed)?);
+    }
+    let mut levels = Vec::new();
+    for l in ChangeLevel::ALL.iter().filter(|l| opts.levels.contains(l)) {
+        let rs: Vec<&LevelResult> = seeds
+            .iter()
+            .flat_map(|s| s.levels.iter())
+            .filter(|r| r.level == l.name())
+            .collect();
+        let total: usize = rs
+            .iter()
+            .flat_map(|r| r.changes.by_kind.values())
+            .map(|t| t.total)
+            .sum();
+        let correct: usize = rs
+            .iter()
+            .flat_map(|r| r.changes.by_kind.values())
+            .map(|t| t.correct)
+            .sum();
+        levels.push(LevelSummary {
+            level: l.name().to_string(),
+            seeds: rs.len(),
+            scda: crate::sim::score::ratio(correct, total),
+            sga: mean(
+                rs.iter()
+                    .map(|r| if r.scores.graph.sga { 1.0 } else { 0.0 }),
+            ),
+            object_recall: mean(rs.iter().map(|r| r.scores.objects.recall)),
+            object_precision: mean(rs.iter().map(|r| r.scores.objects.precision)),
+            edge_precision: mean(rs.iter().map(|r| r.scores.graph.edge_precision)),
+            edge_recall: mean(rs.iter().map(|r| r.scores.graph.edge_recall)),
+            mean_update_seconds: if rs.is_empty() {
+                0.0
+            } else {
+                rs.iter().map(|r| r.update_seconds).sum::<f64>() / rs.len() as f64
             },
-        )?;
-        let memory = dir.join("memory");
-        let mut times = StageTimes::default();
-        times.time("build", || {
-            build_map(
-                config,
-                &BuildOptions {
-                    bag: dir.join("scan.mcap"),
-                    memory: memory.clone(),
-                    offline: opts.offline,
-                    quiet: opts.quiet,
-                },
-            )
-        })?;
-        let scene = read_scene(&dir.join("scene.json"))?;
-        let cfg = super::synth::sim_config(config, opts.frames);
-        let poses = scan_loop(&scene.room, cfg.scan_frames as usize);
-        let truth = Truth {
-            scene: &scene,
-            observed: observed_centroids(&scene, &cfg, &poses)?,
-        };
-        let (_, scan) = score_memory(&memory, &truth)?;
-        tracing::info!(
-            seed,
-            recall = scan.objects.recall,
-            precision = scan.objects.precision,
-            duplicates = scan.objects.duplicates,
-            "scan scored"
-        );
-        seeds.push(SeedResult {
-            seed,
-            scan,
-            build_seconds: times.0.first().map(|t| t.1).unwrap_or(0.0),
         });
     }
-    let n = seeds.len().max(1) as Real;
     Ok(EvalReport {
         noise: noise_name(&opts.noise),
-        mean_scan_recall: seeds.iter().map(|s| s.scan.objects.recall).sum::<Real>() / n,
-        mean_scan_precision: seeds.iter().map(|s| s.scan.objects.precision).sum::<Real>() / n,
-        total_duplicates: seeds.iter().map(|s| s.scan.objects.duplicates).sum(),
+        scan_recall: mean(seeds.iter().map(|s| s.scan.objects.recall)),
+        scan_precision: mean(seeds.iter().map(|s| s.scan.objects.precision)),
+        scan_duplicates: seeds.iter().map(|s| s.scan.objects.duplicates).sum(),
+        scan_sga: mean(
+            seeds
+                .iter()
+                .map(|s| if s.scan.graph.sga { 1.0 } else { 0.0 }),
+        ),
+        scan_edge_precision: mean(seeds.iter().map(|s| s.scan.graph.edge_precision)),
+        scan_edge_recall: mean(seeds.iter().map(|s| s.scan.graph.edge_recall)),
         seeds,
+        levels,
     })
+}
+
+/// The paper's Table I figures as the issue states them (ranges over the three levels).
+pub const PAPER_SCDA: &str = "93-95 %";
+pub const PAPER_SGA: &str = "84-89 %";
+
+impl EvalReport {
+    /// The per-seed scan table and the Table-I-shaped level table, as text.
+    pub fn to_text(&self) -> String {
+        let mut out = format!("noise: {}\n\nscan (object map + scene graph)\n", self.noise);
+        out.push_str(&format!(
+            "{:>5} {:>7} {:>7} {:>5} {:>5} {:>7} {:>5} {:>6} {:>6}  missed / extra\n",
+            "seed", "recall", "prec", "dups", "objs", "err_cm", "SGA", "edgeP", "edgeR"
+        ));
+        for s in &self.seeds {
+            let o = &s.scan.objects;
+            out.push_str(&format!(
+                "{:>5} {:>7.3} {:>7.3} {:>5} {:>5} {:>7.1} {:>5} {:>6.3} {:>6.3}  {:?} / {:?}\n",
+                s.seed,
+                o.recall,
+                o.precision,
+                o.duplicates,
+                o.mapped,
+                o.mean_centroid_error_m * 100.0,
+                if s.scan.graph.sga { 1 } else { 0 },
+                s.scan.graph.edge_precision,
+                s.scan.graph.edge_recall,
+                o.missed_classes,
+                o.false_positive_classes
+            ));
+        }
+        out.push_str(&format!(
+            "mean: recall {:.3}, precision {:.3}, duplicates {}, SGA {:.3}, edge P {:.3} R {:.3}\n",
+            self.scan_recall,
+            self.scan_precision,
+            self.scan_duplicates,
+            self.scan_sga,
+            self.scan_edge_precision,
+            self.scan_edge_recall
+        ));
+        if !self.levels.is_empty() {
+            out.push_str("\ndynamic update (shaped like the paper's Table I)\n");
+            out.push_str(&format!(
+                "{:<11} {:>5} {:>9} {:>11} {:>8} {:>10} {:>7} {:>7} {:>7} {:>7} {:>9}\n",
+                "level",
+                "seeds",
+                "SCDA",
+                "paper SCDA",
+                "SGA",
+                "paper SGA",
+                "objR",
+                "objP",
+                "edgeP",
+                "edgeR",
+                "update_s"
+            ));
+            for l in &self.levels {
+                out.push_str(&format!(
+                    "{:<11} {:>5} {:>8.1}% {:>11} {:>7.1}% {:>10} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>9.2}\n",
+                    l.level,
+                    l.seeds,
+                    100.0 * l.scda,
+                    PAPER_SCDA,
+                    100.0 * l.sga,
+                    PAPER_SGA,
+                    l.object_recall,
+                    l.object_precision,
+                    l.edge_precision,
+                    l.edge_recall,
+                    l.mean_update_seconds
+                ));
+            }
+            for s in &self.seeds {
+                for l in &s.levels {
+                    if !l.changes.wrong.is_empty() || l.refused.is_some() || !l.scores.graph.sga {
+                        out.push_str(&format!(
+                            "  seed {} {}: wrong changes {:?}, wrong edges {:?}, missing edges {:?}{}\n",
+                            s.seed,
+                            l.level,
+                            l.changes.wrong,
+                            l.scores.graph.wrong_edges,
+                            l.scores.graph.missing_edges,
+                            l.refused.as_ref().map(|r| format!(", refused: {r}")).unwrap_or_default()
+                        ));
+                    }
+                }
+            }
+        }
+        out
+    }
 }

@@ -5,6 +5,7 @@
 pub mod eval;
 pub mod keyframes;
 pub mod map_build;
+pub mod map_update;
 pub mod synth;
 
 use crate::bag::BagError;
@@ -29,6 +30,8 @@ pub enum ExecError {
     Geometry(#[from] GeometryError),
     #[error(transparent)]
     Sim(#[from] crate::sim::SimError),
+    #[error(transparent)]
+    Update(#[from] crate::memory::update::UpdateError),
     #[error("{bag}: nothing to build: {reason}")]
     NothingToBuild { bag: PathBuf, reason: String },
     #[error("cannot write {path}: {source}")]
@@ -48,6 +51,7 @@ impl ExecError {
                 !matches!(e, StoreError::Sqlite { .. } | StoreError::Folder { .. })
             }
             ExecError::Perception(_) => true,
+            ExecError::Update(e) => matches!(e, crate::memory::update::UpdateError::Refused(_)),
             ExecError::Mapping(_)
             | ExecError::Geometry(_)
             | ExecError::Sim(_)

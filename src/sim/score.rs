@@ -311,3 +311,98 @@ pub fn score_graph(map: &SceneGraphJson, truth: &Truth<'_>, matching: &Matching)
         missing_edges: truth.difference(&mapped).copied().collect(),
     }
 }
+
+/// How many changes of one kind the updated map got right.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct ChangeTally {
+    pub total: usize,
+    pub correct: usize,
+}
+
+/// SCDA of the paper: the share of changed objects whose new state is right in the updated
+/// map, overall and per kind of change.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct ChangeScores {
+    pub scda: Real,
+    pub by_kind: BTreeMap<String, ChangeTally>,
+    /// Ids (true) of the changes the map got wrong.
+    pub wrong: Vec<u32>,
+}
+
+/// True when a mapped object of `class` that is not the match of another true object stands
+/// within `max_distance_m` of `at` (a stale copy, or a removed object still mapped).
+fn stale_copy_near(
+    map: &SceneGraphJson,
+    matching: &Matching,
+    class: &str,
+    at: &[Real; 3],
+    true_id: u32,
+    max_distance_m: Real,
+) -> bool {
+    map.objects.iter().any(|m| {
+        m.class == class
+            && dist(&m.centroid, at) <= max_distance_m
+            && matching
+                .map_to_true
+                .get(&m.id)
+                .is_none_or(|t| *t == true_id)
+    })
+}
+
+/// Scores the changes of one level against the updated map and its matching (made against
+/// the truth after the change):
+/// - moved: the object is matched at its new place, and no mapped copy of it remains at the
+///   old place;
+/// - revealed, added, opened: the object is matched;
+/// - removed: no mapped object of its class remains at its old place.
+pub fn score_changes(
+    map: &SceneGraphJson,
+    matching: &Matching,
+    changes: &[super::change::Change],
+    max_distance_m: Real,
+) -> ChangeScores {
+    use super::change::ChangeWhat;
+    let matched_true: BTreeSet<u32> = matching.map_to_true.values().copied().collect();
+    let mut out = ChangeScores::default();
+    for c in changes {
+        let ok = match c.what {
+            ChangeWhat::Moved => {
+                let old_clear = c.centroid_before.is_none_or(|at| {
+                    // A mapped object matched to the moved object itself counts as stale only
+                    // when it still sits at the old place.
+                    !map.objects.iter().any(|m| {
+                        m.class == c.class
+                            && dist(&m.centroid, &at) <= max_distance_m
+                            && matching
+                                .map_to_true
+                                .get(&m.id)
+                                .is_none_or(|t| *t == c.object_id)
+                            && c.centroid_after
+                                .is_none_or(|after| dist(&m.centroid, &after) > max_distance_m)
+                    })
+                });
+                matched_true.contains(&c.object_id) && old_clear
+            }
+            ChangeWhat::Revealed | ChangeWhat::Added | ChangeWhat::Opened => {
+                matched_true.contains(&c.object_id)
+            }
+            ChangeWhat::Removed => c.centroid_before.is_none_or(|at| {
+                !stale_copy_near(map, matching, &c.class, &at, c.object_id, max_distance_m)
+            }),
+        };
+        let tally = out
+            .by_kind
+            .entry(format!("{:?}", c.what).to_lowercase())
+            .or_default();
+        tally.total += 1;
+        if ok {
+            tally.correct += 1;
+        } else {
+            out.wrong.push(c.object_id);
+        }
+    }
+    let total: usize = out.by_kind.values().map(|t| t.total).sum();
+    let correct: usize = out.by_kind.values().map(|t| t.correct).sum();
+    out.scda = ratio(correct, total);
+    out
+}
