@@ -48,6 +48,8 @@ enum Command {
     Graph(GraphArgs),
     /// Synthesise homes, build and update their memory, and score it against ground truth.
     Eval(EvalArgs),
+    /// The main job on a built-in synthetic home: scan, build, three change levels, scores.
+    Demo(DemoArgs),
     /// Benchmarks of the geometry kernels.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -88,6 +90,25 @@ struct BenchKernelsArgs {
     /// Also write each kernel's output into this folder (for comparison).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+struct DemoArgs {
+    /// Seed of the home.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output folder for every step's scene_graph.json (and the work files).
+    #[arg(long, default_value = "demo-out")]
+    out: PathBuf,
+    /// Exact class-name text features: no text model, nothing fetched.
+    #[arg(long)]
+    offline: bool,
+    /// Noise kinds: none, all, or a list of depth,labels,pose.
+    #[arg(long, default_value = "none")]
+    noise: String,
+    /// Scan frames (default: config `sim.scan_frames`).
+    #[arg(long)]
+    frames: Option<u32>,
 }
 
 #[derive(Args, Debug)]
@@ -356,6 +377,22 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Eval(args) => {
             let config = load_config(&cli.config)?;
             eval(&args, &config)
+        }
+        Command::Demo(args) => {
+            let config = load_config(&cli.config)?;
+            let noise = NoiseSelection::parse(&args.noise)
+                .with_context(|| format!("--noise {}", args.noise))
+                .map_err(Failure::input)?;
+            let opts = dovsg::executive::demo::DemoOptions {
+                seed: args.seed,
+                out: args.out.clone(),
+                offline: args.offline,
+                noise,
+                frames: args.frames,
+            };
+            dovsg::executive::demo::run_demo(&config, &opts)
+                .map_err(|e| exec_failure(e, "demo".to_string()))?;
+            Ok(())
         }
         Command::Bench(BenchCommand::Data(args)) => bench_data(&args),
         Command::Bench(BenchCommand::Kernels(args)) => bench_kernels(&args),

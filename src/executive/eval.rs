@@ -57,6 +57,15 @@ pub struct LevelResult {
     pub reidentified: usize,
 }
 
+/// One scored step of a seed (the scan, or a level after its update), as an observer sees it.
+pub struct Step<'a> {
+    pub name: &'a str,
+    pub memory: &'a Path,
+    pub doc: &'a SceneGraphJson,
+    pub scores: &'a StepScores,
+    pub changes: Option<&'a ChangeScores>,
+}
+
 /// One seed's results.
 #[derive(Clone, Debug, Serialize)]
 pub struct SeedResult {
@@ -152,6 +161,7 @@ pub fn evaluate_seed(
     config: &Config,
     opts: &EvalOptions,
     seed: u64,
+    observer: &mut dyn FnMut(&Step<'_>) -> Result<(), ExecError>,
 ) -> Result<SeedResult, ExecError> {
     let dir = opts.work.join(format!("seed-{seed}"));
     if dir.exists() {
@@ -192,7 +202,14 @@ pub fn evaluate_seed(
         scene: &scene,
         observed: observed_centroids(&scene, &cfg, &scan_poses)?,
     };
-    let (_, _, scan) = score_memory(&memory, &truth)?;
+    let (doc, _, scan) = score_memory(&memory, &truth)?;
+    observer(&Step {
+        name: "scan",
+        memory: &memory,
+        doc: &doc,
+        scores: &scan,
+        changes: None,
+    })?;
     let last = opts
         .levels
         .iter()
@@ -235,6 +252,13 @@ pub fn evaluate_seed(
         };
         let (doc, matching, scores) = score_memory(&memory, &truth)?;
         let changes = score_changes(&doc, &matching, &lv.changes, MATCH_DISTANCE_M);
+        observer(&Step {
+            name,
+            memory: &memory,
+            doc: &doc,
+            scores: &scores,
+            changes: Some(&changes),
+        })?;
         tracing::info!(
             seed,
             level = name,
@@ -271,7 +295,7 @@ pub fn evaluate_seed(
 pub fn evaluate(config: &Config, opts: &EvalOptions) -> Result<EvalReport, ExecError> {
     let mut seeds = Vec::new();
     for &seed in &opts.seeds {
-        seeds.push(evaluate_seed(config, opts, seed)?);
+        seeds.push(evaluate_seed(config, opts, seed, &mut |_| Ok(()))?);
     }
     let mut levels = Vec::new();
     for l in ChangeLevel::ALL.iter().filter(|l| opts.levels.contains(l)) {

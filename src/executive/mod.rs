@@ -2,10 +2,12 @@
 //! (bags, models, the store) to the pure algorithm cores, with progress on stderr and one
 //! report per job. It owns the wall clock (stage timings); the cores never read it.
 
+pub mod demo;
 pub mod eval;
 pub mod keyframes;
 pub mod map_build;
 pub mod map_update;
+pub mod model_cache;
 pub mod synth;
 
 use crate::bag::BagError;
@@ -34,6 +36,8 @@ pub enum ExecError {
     Update(#[from] crate::memory::update::UpdateError),
     #[error("{bag}: nothing to build: {reason}")]
     NothingToBuild { bag: PathBuf, reason: String },
+    #[error("text model unavailable: {reason}")]
+    ModelUnavailable { reason: String },
     #[error("cannot write {path}: {source}")]
     Write {
         path: PathBuf,
@@ -50,7 +54,7 @@ impl ExecError {
             ExecError::Store(e) => {
                 !matches!(e, StoreError::Sqlite { .. } | StoreError::Folder { .. })
             }
-            ExecError::Perception(_) => true,
+            ExecError::Perception(_) | ExecError::ModelUnavailable { .. } => true,
             ExecError::Update(e) => matches!(e, crate::memory::update::UpdateError::Refused(_)),
             ExecError::Mapping(_)
             | ExecError::Geometry(_)

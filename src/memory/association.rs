@@ -81,6 +81,10 @@ pub fn similarity(
 
 /// For each detection, the best-scoring overlapping object if its score reaches δ_sim
 /// (greedy per detection, as DovSG does); `None` makes a new object.
+///
+/// Parts (`part_classes`, e.g. handles) touch their owner, so geometry alone would fuse a
+/// handle into its cabinet: a part is only ever associated with an object of its own class,
+/// and a non-part never with a part.
 pub fn associate(
     detections: &[MapObject],
     detection_boxes: &[Option<KeyBox>],
@@ -88,6 +92,7 @@ pub fn associate(
     object_boxes: &BTreeMap<u32, KeyBox>,
     voxel_size: Real,
     cfg: &AssociationConfig,
+    part_classes: &[String],
 ) -> Vec<Option<(u32, Similarity)>> {
     let offsets = neighbour_offsets(cfg.delta_nn_m, voxel_size);
     let margin = (cfg.delta_nn_m / voxel_size).ceil() as i32;
@@ -98,6 +103,9 @@ pub fn associate(
             let det_box = det_box.as_ref()?;
             let mut best: Option<(u32, Similarity)> = None;
             for (id, obj) in objects {
+                if !compatible(det, obj, part_classes) {
+                    continue;
+                }
                 let Some(obj_box) = object_boxes.get(id) else {
                     continue;
                 };
@@ -114,6 +122,16 @@ pub fn associate(
         .collect()
 }
 
+/// Whether two objects may be associated or merged: parts only with their own class.
+fn compatible(a: &MapObject, b: &MapObject, part_classes: &[String]) -> bool {
+    let part = |o: &MapObject| part_classes.iter().any(|c| c == &o.class);
+    match (part(a), part(b)) {
+        (false, false) => true,
+        (true, true) => a.class == b.class,
+        _ => false,
+    }
+}
+
 /// Pairs of objects that the merge pass should fuse: their similarity (geometric part taken
 /// over the smaller object, so a fragment inside a larger object counts fully) exceeds
 /// `merge_similarity`, best pairs first. Each object appears in at most one pair per pass, and
@@ -124,6 +142,7 @@ pub fn merge_candidates(
     voxel_size: Real,
     cfg: &AssociationConfig,
     involving: Option<&std::collections::BTreeSet<u32>>,
+    part_classes: &[String],
 ) -> Vec<(u32, u32, Similarity)> {
     let offsets = neighbour_offsets(cfg.delta_nn_m, voxel_size);
     let margin = (cfg.delta_nn_m / voxel_size).ceil() as i32;
@@ -141,6 +160,9 @@ pub fn merge_candidates(
                 continue;
             }
             let (oa, ob) = (&objects[a], &objects[b]);
+            if !compatible(oa, ob, part_classes) {
+                continue;
+            }
             let (small, large) = if oa.voxels.len() <= ob.voxels.len() {
                 (oa, ob)
             } else {
@@ -255,7 +277,7 @@ mod tests {
             obj(line(100, 8), vec![-1.0, 0.0]), // overlaps 3 but looks opposite
         ];
         let det_boxes: Vec<Option<KeyBox>> = dets.iter().map(|d| d.key_bounds()).collect();
-        let out = associate(&dets, &det_boxes, &objects, &boxes, 0.01, &cfg);
+        let out = associate(&dets, &det_boxes, &objects, &boxes, 0.01, &cfg, &[]);
         assert_eq!(out[0].map(|(id, _)| id), Some(1));
         assert_eq!(out[1], None);
         // geo 1, vis 0, text 0: 0.5 < δ_sim 0.75.
@@ -274,7 +296,7 @@ mod tests {
             .iter()
             .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
             .collect();
-        let pairs = merge_candidates(&objects, &boxes, 0.01, &cfg, None);
+        let pairs = merge_candidates(&objects, &boxes, 0.01, &cfg, None, &[]);
         assert_eq!(
             pairs.len(),
             1,

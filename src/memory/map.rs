@@ -68,6 +68,7 @@ impl ObjectMap {
         &mut self,
         cfg: &AssociationConfig,
         involving: &BTreeSet<u32>,
+        part_classes: &[String],
     ) -> Vec<(u32, u32)> {
         let mut merges = Vec::new();
         let mut involving = involving.clone();
@@ -79,6 +80,7 @@ impl ObjectMap {
                 self.voxel_size,
                 cfg,
                 Some(&involving),
+                part_classes,
             );
             if pairs.is_empty() {
                 return merges;
@@ -289,7 +291,7 @@ mod tests {
         let b = m.insert_new(obj("mug", &big, 1, 6, 0.5));
         let c = m.insert_new(obj("mug", &big[20..], 1, 1, 0.5));
         let all: BTreeSet<u32> = m.objects.keys().copied().collect();
-        let merges = m.merge_pass(&AssociationConfig::default(), &all);
+        let merges = m.merge_pass(&AssociationConfig::default(), &all, &[]);
         assert_eq!(merges.len(), 2);
         assert!(merges.iter().all(|(keep, _)| *keep == b));
         assert_eq!(m.objects.keys().copied().collect::<Vec<_>>(), vec![b]);

@@ -162,8 +162,10 @@ impl<'c> MapBuilder<'c> {
             &object_boxes,
             self.map.voxel_size,
             &self.config.association,
+            &self.config.scene_graph.part_classes,
         );
         for (cand, m) in candidates.into_iter().zip(matches) {
+            tracing::trace!(class = %cand.class, voxels = cand.voxels.len(), matched = ?m.map(|x| x.0), "candidate");
             match m.and_then(|(id, _)| self.map.objects.get_mut(&id)) {
                 Some(obj) => {
                     obj.fuse(&cand);
@@ -189,9 +191,14 @@ impl<'c> MapBuilder<'c> {
     }
 
     fn merge(&mut self) {
-        let merges = self.map.merge_pass(&self.config.association, &self.touched);
+        let merges = self.map.merge_pass(
+            &self.config.association,
+            &self.touched,
+            &self.config.scene_graph.part_classes,
+        );
         self.stats.merges += merges.len();
         for (keep, gone) in merges {
+            tracing::debug!(keep, gone, "merged");
             self.touched.insert(keep);
             self.touched.remove(&gone);
         }

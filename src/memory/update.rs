@@ -161,6 +161,9 @@ pub fn update_map(
     let mut next = finished.map;
     report.mapping = finished.stats;
 
+    for (id, o) in next.objects.range(first_new_id..) {
+        tracing::debug!(id, class = %o.class, voxels = o.voxels.len(), detections = o.n_detections, "new object");
+    }
     // Moved objects: a new object that looks like a removed one of the same class takes its id.
     let reid = reidentify(&mut next, &removed_objects, first_new_id, config);
     let new_ids: BTreeSet<u32> = next
@@ -220,6 +223,7 @@ fn reidentify(
             let sim = (a.w_vis * normalized_cosine(&obj.image_feature, &old.image_feature)
                 + a.w_text * normalized_cosine(&obj.text_feature, &old.text_feature))
                 / wsum;
+            tracing::debug!(new_id, old_id, class = %obj.class, sim, "re-identification candidate");
             if sim >= config.update.reidentify_similarity {
                 pairs.push((sim, *new_id, *old_id));
             }

@@ -295,6 +295,20 @@ fn appearance(
             }
         }
         regions.push(target);
+        // The parts riding on the front (the handle) moved with it: they are changes too,
+        // and the robot looks at where they went.
+        for part in trial
+            .objects
+            .iter()
+            .filter(|o| o.parent == Some(cab) && o.relation == Some(Relation::Belong))
+        {
+            if let Some(before) = scene.object(part.id)
+                && before.pose != part.pose
+            {
+                changes.push(change(part, ChangeWhat::Moved, Some(before), Some(part)));
+                regions.push(part.centroid());
+            }
+        }
         after = trial;
         break;
     }

@@ -1,0 +1,82 @@
+//! `dovsg demo`: the whole long-term loop on a built-in synthetic home. It synthesises the
+//! home, builds the memory from the scan, applies the paper's three change levels one after
+//! another, and prints for each step the scene-graph diff and the scores against the truth.
+//! Every step's `scene_graph.json` is written into the output folder.
+
+use super::ExecError;
+use super::eval::{EvalOptions, SeedResult, Step, evaluate_seed};
+use crate::config::Config;
+use crate::memory::graph_json::{GraphDiff, SceneGraphJson};
+use crate::sim::{ChangeLevel, NoiseSelection};
+use std::path::PathBuf;
+
+/// What `demo` is asked to do.
+#[derive(Clone, Debug)]
+pub struct DemoOptions {
+    pub seed: u64,
+    pub out: PathBuf,
+    pub offline: bool,
+    pub noise: NoiseSelection,
+    pub frames: Option<u32>,
+}
+
+/// Runs the demo, printing each step on stdout as it completes.
+pub fn run_demo(config: &Config, opts: &DemoOptions) -> Result<SeedResult, ExecError> {
+    let mut config = config.clone();
+    if opts.offline {
+        println!("text features: offline (exact class names, no model)");
+    } else {
+        println!("{}", super::model_cache::ensure_text_model(&mut config)?);
+    }
+    std::fs::create_dir_all(&opts.out).map_err(|source| ExecError::Write {
+        path: opts.out.clone(),
+        source,
+    })?;
+    let eval = EvalOptions {
+        seeds: vec![opts.seed],
+        noise: opts.noise,
+        levels: vec![
+            ChangeLevel::Minor,
+            ChangeLevel::Appearance,
+            ChangeLevel::Shift,
+        ],
+        work: opts.out.join("work"),
+        frames: opts.frames,
+        offline: opts.offline,
+        quiet: false,
+    };
+    let bar = super::progress_bar(4, "demo", false);
+    let mut previous: Option<SceneGraphJson> = None;
+    let mut index = 0;
+    let out = opts.out.clone();
+    let result = evaluate_seed(&config, &eval, opts.seed, &mut |step: &Step<'_>| {
+        bar.inc(1);
+        let path = out.join(format!("{index:02}-{}-scene_graph.json", step.name));
+        index += 1;
+        std::fs::write(&path, step.doc.to_json_pretty()).map_err(|source| ExecError::Write {
+            path: path.clone(),
+            source,
+        })?;
+        let o = &step.scores.objects;
+        let g = &step.scores.graph;
+        bar.suspend(|| {
+            println!("\n== {} (memory version {})", step.name, step.doc.version);
+            match &previous {
+                None => println!("{} objects, {} edges", step.doc.objects.len(), step.doc.edges.len()),
+                Some(before) => print!("{}", GraphDiff::between(before, step.doc, 0.05).to_text()),
+            }
+            println!(
+                "objects: recall {:.3} precision {:.3} duplicates {} | graph: edges P {:.3} R {:.3}, exact (SGA) {}",
+                o.recall, o.precision, o.duplicates, g.edge_precision, g.edge_recall, g.sga
+            );
+            if let Some(c) = step.changes {
+                println!("changes right (SCDA): {:.0} % {:?}", 100.0 * c.scda, c.by_kind);
+            }
+            println!("wrote {}", path.display());
+        });
+        previous = Some(step.doc.clone());
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    Ok(result)
+}
