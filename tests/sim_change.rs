@@ -61,9 +61,17 @@ fn levels_follow_the_paper() -> Result<(), SimError> {
                                 let o = after.object(c.object_id).expect("part");
                                 assert_eq!(o.relation, Some(Relation::Belong));
                                 let owner = o.parent.expect("a part has an owner");
-                                assert!(level.changes.iter().any(|x| x.object_id == owner
-                                    && x.what == ChangeWhat::Opened));
-                                assert_ne!(before.object(c.object_id).map(|b| b.pose), Some(o.pose));
+                                assert!(
+                                    level
+                                        .changes
+                                        .iter()
+                                        .any(|x| x.object_id == owner
+                                            && x.what == ChangeWhat::Opened)
+                                );
+                                assert_ne!(
+                                    before.object(c.object_id).map(|b| b.pose),
+                                    Some(o.pose)
+                                );
                             }
                             ChangeWhat::Added => {
                                 assert!(before.object(c.object_id).is_none(), "new id");

@@ -338,6 +338,19 @@ impl Store {
         Ok(())
     }
 
+    /// SQLite's own consistency check of every page and index (`PRAGMA integrity_check`).
+    pub fn check_integrity(&self) -> Result<(), StoreError> {
+        let result: String = self
+            .conn
+            .query_row("PRAGMA integrity_check", [], |r| r.get(0))
+            .map_err(|e| self.err(e))?;
+        if result == "ok" {
+            Ok(())
+        } else {
+            Err(self.corrupt(format!("integrity check: {result}")))
+        }
+    }
+
     /// The current version, `None` before the first build.
     pub fn head(&self) -> Result<Option<u32>, StoreError> {
         self.conn
