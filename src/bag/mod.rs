@@ -6,6 +6,7 @@ pub mod image;
 pub mod info;
 pub mod reader;
 mod records;
+pub mod seven_scenes;
 pub mod sync;
 pub mod tf;
 pub mod writer;
@@ -43,6 +44,8 @@ impl Compression {
 /// message name its topic.
 #[derive(Debug, thiserror::Error)]
 pub enum BagError {
+    #[error("{path}: {reason}")]
+    Dataset { path: PathBuf, reason: String },
     #[error("cannot open {path}: {source}")]
     Open {
         path: PathBuf,
