@@ -272,6 +272,8 @@ pub struct DbscanConfig {
     pub eps_percentile: f32,
     /// Upper bound on the adaptive eps, metres (guards against sparse clouds merging objects).
     pub eps_max_m: f32,
+    /// The eps percentile is estimated from at most this many sampled points (0: all).
+    pub eps_max_samples: usize,
     /// If the largest cluster has fewer points than this, keep all points instead.
     pub keep_all_below_points: usize,
     /// Clusters whose box comes this close to the kept ones are kept too, metres (0 keeps
@@ -286,6 +288,7 @@ impl Default for DbscanConfig {
             eps_knn: 10,
             eps_percentile: 0.95,
             eps_max_m: 0.1,
+            eps_max_samples: 2000,
             keep_all_below_points: 5,
             attach_distance_m: 0.05,
         }

@@ -61,6 +61,27 @@ enum BenchCommand {
     Data(BenchDataArgs),
     /// Time the geometry kernels on the point sets of a folder (one thread, best of --repeat).
     Kernels(BenchKernelsArgs),
+    /// Time mapping and a local update on a synthetic home, and measure the memory's size.
+    Map(BenchMapArgs),
+}
+
+#[derive(Args, Debug)]
+struct BenchMapArgs {
+    /// Seed of the home.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Room edge, metres (square room; 6.32 m is 40 m^2).
+    #[arg(long, default_value_t = 6.32)]
+    room_m: f32,
+    /// Scan frames.
+    #[arg(long, default_value_t = 300)]
+    frames: u32,
+    /// Noise kinds: none, all, or a list of depth,labels,pose.
+    #[arg(long, default_value = "none")]
+    noise: String,
+    /// Scratch folder.
+    #[arg(long, default_value = "bench-work")]
+    work: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -396,6 +417,22 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         Command::Bench(BenchCommand::Data(args)) => bench_data(&args),
         Command::Bench(BenchCommand::Kernels(args)) => bench_kernels(&args),
+        Command::Bench(BenchCommand::Map(args)) => {
+            let config = load_config(&cli.config)?;
+            let noise = NoiseSelection::parse(&args.noise)
+                .with_context(|| format!("--noise {}", args.noise))
+                .map_err(Failure::input)?;
+            let opts = dovsg::executive::bench_map::BenchMapOptions {
+                seed: args.seed,
+                work: args.work.clone(),
+                room_m: args.room_m,
+                frames: args.frames,
+                noise,
+            };
+            let report = dovsg::executive::bench_map::bench_map(&config, &opts)
+                .map_err(|e| exec_failure(e, "bench map".to_string()))?;
+            print_json(&report)
+        }
     }
 }
 

@@ -2,6 +2,7 @@
 //! (bags, models, the store) to the pure algorithm cores, with progress on stderr and one
 //! report per job. It owns the wall clock (stage timings); the cores never read it.
 
+pub mod bench_map;
 pub mod demo;
 pub mod eval;
 pub mod keyframes;

@@ -140,6 +140,43 @@ pub fn adaptive_eps(tree: &KdTree<'_>, k: usize, percentile: f64) -> Option<f64>
     percentile_linear(&mut dists, percentile)
 }
 
+/// [`adaptive_eps`] estimated from `max_samples` points picked by the golden-ratio sequence
+/// (deterministic, and free of the aliasing a fixed stride has on grid-ordered points; their
+/// neighbours are still searched among all points). The percentile of a distance distribution
+/// is a statistic: a few thousand samples pin it to well under a millimetre, and the full
+/// k-NN pass over a 20 000-point table top would cost more than its clustering.
+pub fn adaptive_eps_sampled(
+    tree: &KdTree<'_>,
+    k: usize,
+    percentile: f64,
+    max_samples: usize,
+) -> Option<f64> {
+    let n = tree.len();
+    if max_samples == 0 || n <= max_samples {
+        return adaptive_eps(tree, k, percentile);
+    }
+    if k == 0 || n <= k || !(percentile > 0.0 && percentile <= 1.0) {
+        return None;
+    }
+    let points = tree.points();
+    let mut dists = Vec::with_capacity(max_samples);
+    let mut nbrs = Vec::with_capacity(k + 1);
+    const GOLDEN: f64 = 0.618_033_988_749_894_8;
+    for s in 0..max_samples {
+        let i = (((s as f64 * GOLDEN).fract()) * n as f64) as usize;
+        let i = i.min(n - 1);
+        if !super::is_finite_point(&points[i]) {
+            continue;
+        }
+        tree.knn_into(&points[i], k + 1, &mut nbrs);
+        if nbrs.len() == k + 1 {
+            let far = nbrs.iter().map(|nb| nb.dist_sq).fold(0.0, f64::max);
+            dists.push(far.sqrt());
+        }
+    }
+    percentile_linear(&mut dists, percentile)
+}
+
 /// Linear-interpolation percentile of `values` (sorted in place); `None` when empty.
 fn percentile_linear(values: &mut [f64], q: f64) -> Option<f64> {
     if values.is_empty() {
@@ -177,7 +214,12 @@ pub fn denoise(points: &[Point3], config: &DbscanConfig) -> Result<Denoised, Geo
         .filter(|&i| super::is_finite_point(&points[i]))
         .collect();
     let tree = KdTree::new(points)?;
-    let Some(eps) = adaptive_eps(&tree, config.eps_knn, config.eps_percentile as f64) else {
+    let Some(eps) = adaptive_eps_sampled(
+        &tree,
+        config.eps_knn,
+        config.eps_percentile as f64,
+        config.eps_max_samples,
+    ) else {
         return Ok(Denoised {
             kept: finite,
             eps: None,
@@ -372,6 +414,8 @@ mod tests {
             .collect();
         let tree = KdTree::new(&pts)?;
         let median = adaptive_eps(&tree, 4, 0.5).expect("enough points");
+        // Below the sample cap the sampled estimate is the full one, exactly.
+        assert_eq!(adaptive_eps_sampled(&tree, 4, 0.5, 1_000_000), Some(median));
         assert!((median - 1.0).abs() < 1e-12);
         assert!(adaptive_eps(&tree, 100, 0.5).is_none());
         assert!(
@@ -423,6 +467,36 @@ mod tests {
         let same = vec![Point3::new(0.3, 0.3, 0.3); 50];
         let d = denoise(&same, &cfg)?;
         assert_eq!((d.kept.len(), d.n_clusters, d.kept_all), (50, 1, false));
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod sampled_tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn sampled_eps_matches_the_full_percentile_on_a_large_surface() -> Result<(), GeometryError> {
+        // 40 000 points on a jittered 1 cm grid (a table top after voxelisation).
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let pts: Vec<Point3> = (0..200)
+            .flat_map(|i| (0..200).map(move |j| (i, j)))
+            .map(|(i, j)| {
+                Point3::new(
+                    i as f32 * 0.01 + rng.random_range(-0.003..0.003),
+                    j as f32 * 0.01 + rng.random_range(-0.003..0.003),
+                    rng.random_range(-0.002..0.002),
+                )
+            })
+            .collect();
+        let tree = KdTree::new(&pts)?;
+        let full = adaptive_eps(&tree, 10, 0.95).expect("eps");
+        let sampled = adaptive_eps_sampled(&tree, 10, 0.95, 2000).expect("eps");
+        assert!(
+            (full - sampled).abs() / full < 0.02,
+            "full {full}, sampled {sampled}"
+        );
         Ok(())
     }
 }

@@ -34,6 +34,8 @@ pub fn neighbour_offsets(radius_m: Real, voxel_size: Real) -> Vec<[i32; 3]> {
             }
         }
     }
+    // Nearest first: most overlapping voxels coincide, and the search stops at the first hit.
+    out.sort_by_key(|o| (o[0] * o[0] + o[1] * o[1] + o[2] * o[2], *o));
     out
 }
 
@@ -229,6 +231,7 @@ mod tests {
     fn offsets_for_one_voxel_radius_are_the_six_faces_and_self() {
         let o = neighbour_offsets(0.01, 0.01);
         assert_eq!(o.len(), 7);
+        assert_eq!(o[0], [0, 0, 0], "the voxel itself is tried first");
         assert_eq!(neighbour_offsets(0.005, 0.01), vec![[0, 0, 0]]);
         assert_eq!(neighbour_offsets(0.02, 0.01).len(), 33);
     }

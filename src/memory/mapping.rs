@@ -77,6 +77,8 @@ pub struct MapBuilder<'c> {
     protected: std::collections::BTreeSet<u32>,
     /// Objects that received or lost voxels here (fused into, created, merged, denoised).
     touched: std::collections::BTreeSet<u32>,
+    /// Objects changed since the last denoise pass (each pass looks at these only).
+    dirty: std::collections::BTreeSet<u32>,
 }
 
 /// What a finished builder hands back.
@@ -98,6 +100,7 @@ impl<'c> MapBuilder<'c> {
             min_detections: config.association.min_detections,
             protected: Default::default(),
             touched: Default::default(),
+            dirty: Default::default(),
         }
     }
 
@@ -112,6 +115,7 @@ impl<'c> MapBuilder<'c> {
             min_detections: config.update.min_detections,
             protected,
             touched: Default::default(),
+            dirty: Default::default(),
         }
     }
 
@@ -170,11 +174,13 @@ impl<'c> MapBuilder<'c> {
                 Some(obj) => {
                     obj.fuse(&cand);
                     self.touched.insert(obj.id);
+                    self.dirty.insert(obj.id);
                     self.stats.detections.associated += 1;
                 }
                 None => {
                     let id = self.map.insert_new(cand);
                     self.touched.insert(id);
+                    self.dirty.insert(id);
                     self.stats.detections.new_objects += 1;
                 }
             }
@@ -201,6 +207,8 @@ impl<'c> MapBuilder<'c> {
             tracing::debug!(keep, gone, "merged");
             self.touched.insert(keep);
             self.touched.remove(&gone);
+            self.dirty.insert(keep);
+            self.dirty.remove(&gone);
         }
     }
 
@@ -208,11 +216,15 @@ impl<'c> MapBuilder<'c> {
     /// largest cluster (and those attached to it), removing fragments that joined by mistake.
     fn denoise_objects(&mut self) -> Result<(), MappingError> {
         let s = self.map.voxel_size;
-        for obj in self.map.objects.values_mut() {
-            // Only what this builder changed: an update must leave unseen objects alone.
-            if !self.touched.contains(&obj.id) {
-                continue;
-            }
+        let dirty = std::mem::take(&mut self.dirty);
+        for obj in self
+            .map
+            .objects
+            .values_mut()
+            .filter(|o| dirty.contains(&o.id))
+        {
+            // Only what changed since the last pass: an update must leave unseen objects alone,
+            // and an object nobody added to since is as clean as it was.
             let keys: Vec<_> = obj.voxels.keys().copied().collect();
             let centres: Vec<Point3> = obj.centres(s).collect();
             let kept = denoise(&centres, &self.config.dbscan)?;
