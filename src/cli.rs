@@ -1,0 +1,291 @@
+//! The command line's shape (clap derive): every command and its arguments. `main.rs` parses
+//! it and calls one function per command.
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "dovsg",
+    version,
+    about = "Dynamic open-vocabulary 3D scene graphs for a mobile manipulator"
+)]
+pub struct Cli {
+    /// Configuration file (TOML) laid over the defaults of config/default.toml.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Log level: error, warn, info, debug or trace (RUST_LOG overrides).
+    #[arg(long, global = true, value_name = "LEVEL", default_value = "info")]
+    pub log: String,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Check or print configuration.
+    #[command(subcommand)]
+    Config(ConfigCommand),
+    /// Inspect ROS 2 MCAP bags.
+    #[command(subcommand)]
+    Bag(BagCommand),
+    /// Write a synthetic home: scan bag, change-level observation bags and ground truth.
+    Synth(SynthArgs),
+    /// Build or update the object memory.
+    #[command(subcommand)]
+    Map(MapCommand),
+    /// Print the scene graph of a memory (a version, or the difference between two).
+    Graph(GraphArgs),
+    /// Synthesise homes, build and update their memory, and score it against ground truth.
+    Eval(EvalArgs),
+    /// The main job on a built-in synthetic home: scan, build, three change levels, scores.
+    Demo(DemoArgs),
+    /// Benchmarks of the geometry kernels.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Write the seeded benchmark point sets and their manifest (manifest.json) into a folder.
+    Data(BenchDataArgs),
+    /// Time the geometry kernels on the point sets of a folder (one thread, best of --repeat).
+    Kernels(BenchKernelsArgs),
+    /// Time mapping and a local update on a synthetic home, and measure the memory's size.
+    Map(BenchMapArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct BenchMapArgs {
+    /// Seed of the home.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Room edge, metres (square room; 6.32 m is 40 m^2).
+    #[arg(long, default_value_t = 6.32)]
+    pub room_m: f32,
+    /// Scan frames.
+    #[arg(long, default_value_t = 300)]
+    pub frames: u32,
+    /// Noise kinds: none, all, or a list of depth,labels,pose.
+    #[arg(long, default_value = "none")]
+    pub noise: String,
+    /// Scratch folder.
+    #[arg(long, default_value = "bench-work")]
+    pub work: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchDataArgs {
+    /// Folder to write (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Seed of the synthetic sets.
+    #[arg(long, default_value_t = 2024)]
+    pub seed: u64,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchKernelsArgs {
+    /// Folder with manifest.json and the point sets (see `dovsg bench data`).
+    #[arg(long, value_name = "DIR")]
+    pub data: PathBuf,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Runs per kernel; the fastest is reported.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
+    pub repeat: u64,
+    /// Only these kernels (repeatable); all by default.
+    #[arg(long, value_name = "NAME", value_parser = ["voxel", "dbscan", "knn", "normals"])]
+    pub kernel: Vec<String>,
+    /// Also write each kernel's output into this folder (for comparison).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// Seed of the home.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output folder for every step's scene_graph.json (and the work files).
+    #[arg(long, default_value = "demo-out")]
+    pub out: PathBuf,
+    /// Exact class-name text features: no text model, nothing fetched.
+    #[arg(long)]
+    pub offline: bool,
+    /// Noise kinds: none, all, or a list of depth,labels,pose.
+    #[arg(long, default_value = "none")]
+    pub noise: String,
+    /// Scan frames (default: config `sim.scan_frames`).
+    #[arg(long)]
+    pub frames: Option<u32>,
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// Seeds: a range `1..20` (inclusive) or a list `1,4,7`.
+    #[arg(long, default_value = "1..5")]
+    pub seeds: String,
+    /// Noise kinds: none, all, or a list of depth,labels,pose.
+    #[arg(long, default_value = "none")]
+    pub noise: String,
+    /// Change levels to apply and score (in order; each builds on the previous ones).
+    #[arg(long, default_value = "minor,appearance,shift")]
+    pub levels: String,
+    /// Scratch folder for the bags and memories.
+    #[arg(long, default_value = "eval-work")]
+    pub work: PathBuf,
+    /// Scan frames per home (default: config `sim.scan_frames`).
+    #[arg(long)]
+    pub frames: Option<u32>,
+    /// Exact class-name text features instead of the text model.
+    #[arg(long)]
+    pub offline: bool,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Also write the report as JSON to this file.
+    #[arg(long)]
+    pub json_out: Option<PathBuf>,
+}
+
+/// Parses `1..20` (inclusive) or `1,4,7`.
+pub fn parse_seeds(spec: &str) -> Option<Vec<u64>> {
+    if let Some((a, b)) = spec.split_once("..") {
+        let (a, b): (u64, u64) = (a.trim().parse().ok()?, b.trim().parse().ok()?);
+        return (a <= b).then(|| (a..=b).collect());
+    }
+    spec.split(',').map(|s| s.trim().parse().ok()).collect()
+}
+
+#[derive(Args, Debug)]
+pub struct SynthArgs {
+    /// Seed of the home (the same seed gives byte-identical output).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Scan frames (default: config `sim.scan_frames`).
+    #[arg(long)]
+    pub frames: Option<u32>,
+    /// Noise kinds: none, all, or a list of depth,labels,pose.
+    #[arg(long, default_value = "none")]
+    pub noise: String,
+    /// Chunk compression of the bags: zstd, lz4 or none.
+    #[arg(long, default_value = "zstd")]
+    pub compression: String,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum MapCommand {
+    /// Build the memory of a home from a scan bag.
+    Build(MapBuildArgs),
+    /// Apply new observations (a bag) to the memory as a new version.
+    Update(MapUpdateArgs),
+    /// Make an earlier version current again (as a new version; history is kept).
+    Rollback(MapRollbackArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct MapUpdateArgs {
+    /// The observation bag (.mcap).
+    #[arg(long)]
+    pub bag: PathBuf,
+    /// The memory folder.
+    #[arg(long)]
+    pub memory: PathBuf,
+    /// Exact class-name text features instead of the text model.
+    #[arg(long)]
+    pub offline: bool,
+    /// Apply even when a guard refuses (frames that see nothing mapped, depth contradicting
+    /// most of what they see, or too much of the map removed).
+    #[arg(long)]
+    pub force: bool,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Print the summary as one JSON document.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct MapRollbackArgs {
+    /// The memory folder.
+    #[arg(long)]
+    pub memory: PathBuf,
+    /// The version to return to.
+    #[arg(long)]
+    pub to: u32,
+}
+
+#[derive(Args, Debug)]
+pub struct MapBuildArgs {
+    /// The scan bag (.mcap).
+    #[arg(long)]
+    pub bag: PathBuf,
+    /// The memory folder (created; must not hold a map yet).
+    #[arg(long)]
+    pub memory: PathBuf,
+    /// Exact class-name text features instead of the text model.
+    #[arg(long)]
+    pub offline: bool,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Print the summary as one JSON document.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct GraphArgs {
+    /// The memory folder.
+    #[arg(long)]
+    pub memory: PathBuf,
+    /// The version to show (default: the current one).
+    #[arg(long)]
+    pub version: Option<u32>,
+    /// Show the difference from this version to --version (or the current one).
+    #[arg(long)]
+    pub diff: Option<u32>,
+    /// Print JSON (the scene-graph document of DESIGN §4, or the diff).
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BagCommand {
+    /// List topics, types, message counts, time range and compression (like `ros2 bag info`).
+    Info(BagFileArgs),
+    /// Count the synchronised RGB-D frames and the skipped colour images by reason.
+    Frames(BagFileArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct BagFileArgs {
+    /// The .mcap file.
+    pub file: PathBuf,
+    /// Print one JSON document instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum ConfigCommand {
+    /// Validate a config file; exits 2 naming the bad key.
+    Check(ConfigCheckArgs),
+    /// Print the effective configuration (defaults + --config) as TOML.
+    Dump,
+}
+
+#[derive(Args, Debug)]
+pub struct ConfigCheckArgs {
+    /// The file to check.
+    pub file: PathBuf,
+}

@@ -1,0 +1,261 @@
+//! Sections of the object memory: association and fusion (Eq. 3-7), the scene graph, and
+//! the dynamic update (Eq. 8-12).
+
+use super::{ConfigError, in_range, invalid, positive};
+use serde::{Deserialize, Serialize};
+
+/// Association of detections with objects and fusion (paper III-B, Eq. 3-7).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AssociationConfig {
+    /// ω_g of Eq. 6 (geometric similarity weight).
+    pub w_geo: f32,
+    /// ω_v of Eq. 6 (visual similarity weight).
+    pub w_vis: f32,
+    /// ω_t of Eq. 6 (text similarity weight).
+    pub w_text: f32,
+    /// δ_sim: a detection joins its best object when Eq. 6 reaches this, else it starts one.
+    pub delta_sim: f32,
+    /// δ_nn of Eq. 3: a detection voxel overlaps an object with a voxel this close, metres.
+    pub delta_nn_m: f32,
+    /// The merge pass fuses two objects whose Eq. 6 similarity exceeds this.
+    pub merge_similarity: f32,
+    /// Run the merge pass every this many keyframes (and once at the end of the scan).
+    pub merge_every_keyframes: u32,
+    /// Re-run DBSCAN denoising on every object every this many keyframes.
+    pub denoise_every_keyframes: u32,
+    /// Objects with fewer voxels are dropped at the end of a build.
+    pub min_voxels: u32,
+    /// Objects with fewer fused detections are dropped at the end of a scan.
+    pub min_detections: u32,
+}
+
+impl Default for AssociationConfig {
+    fn default() -> Self {
+        Self {
+            w_geo: 0.5,
+            w_vis: 0.4,
+            w_text: 0.1,
+            delta_sim: 0.75,
+            delta_nn_m: 0.01,
+            merge_similarity: 0.8,
+            merge_every_keyframes: 20,
+            denoise_every_keyframes: 20,
+            min_voxels: 10,
+            min_detections: 3,
+        }
+    }
+}
+
+impl AssociationConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        in_range("association.w_geo", self.w_geo, 0.0, 1.0)?;
+        in_range("association.w_vis", self.w_vis, 0.0, 1.0)?;
+        in_range("association.w_text", self.w_text, 0.0, 1.0)?;
+        let sum = self.w_geo + self.w_vis + self.w_text;
+        if (sum - 1.0).abs() > 1e-4 {
+            return Err(invalid(
+                "association.w_text",
+                format!(
+                    "association weights w_geo + w_vis + w_text must sum to 1 (they sum to {sum})"
+                ),
+            ));
+        }
+        in_range("association.delta_sim", self.delta_sim, 0.0, 1.0)?;
+        positive("association.delta_nn_m", self.delta_nn_m)?;
+        in_range(
+            "association.merge_similarity",
+            self.merge_similarity,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "association.merge_every_keyframes",
+            self.merge_every_keyframes,
+            1.0,
+            1e6,
+        )?;
+        in_range(
+            "association.denoise_every_keyframes",
+            self.denoise_every_keyframes,
+            1.0,
+            1e6,
+        )?;
+        in_range("association.min_detections", self.min_detections, 1.0, 1e6)?;
+        Ok(())
+    }
+}
+
+/// Scene-graph relations (paper III-C; DESIGN §5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SceneGraphConfig {
+    /// An object whose lowest point is below this height (metres) is on the floor.
+    pub on_floor_max_z_m: f32,
+    /// "A on B" needs area(A ∩ B) / area(A) above this (footprints in xy).
+    pub on_min_overlap: f32,
+    /// Support surfaces are cut from B's voxels from this far below A's lowest point (metres).
+    pub support_band_below_m: f32,
+    /// ... up to this far above it (tolerates noisy contact), metres.
+    pub support_band_above_m: f32,
+    /// Classes that are parts of another object ("belong").
+    pub part_classes: Vec<String>,
+    /// A part belongs to the object with most voxels within this radius, metres.
+    pub belong_radius_m: f32,
+    /// "A inside C" needs more than this fraction of A's voxels inside C's convex hull.
+    pub inside_min_fraction: f32,
+    /// Classes that are containers even without a part child.
+    pub container_classes: Vec<String>,
+}
+
+impl Default for SceneGraphConfig {
+    fn default() -> Self {
+        Self {
+            on_floor_max_z_m: 0.15,
+            on_min_overlap: 0.6,
+            support_band_below_m: 0.05,
+            support_band_above_m: 0.02,
+            part_classes: vec!["handle".to_string()],
+            belong_radius_m: 0.1,
+            inside_min_fraction: 0.95,
+            container_classes: Vec::new(),
+        }
+    }
+}
+
+impl SceneGraphConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        in_range(
+            "scene_graph.on_floor_max_z_m",
+            self.on_floor_max_z_m,
+            0.0,
+            2.0,
+        )?;
+        in_range("scene_graph.on_min_overlap", self.on_min_overlap, 0.0, 1.0)?;
+        in_range(
+            "scene_graph.support_band_below_m",
+            self.support_band_below_m,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "scene_graph.support_band_above_m",
+            self.support_band_above_m,
+            0.0,
+            1.0,
+        )?;
+        positive("scene_graph.belong_radius_m", self.belong_radius_m)?;
+        in_range(
+            "scene_graph.inside_min_fraction",
+            self.inside_min_fraction,
+            0.0,
+            1.0,
+        )?;
+        if let Some(c) = self.part_classes.iter().find(|c| c.trim().is_empty()) {
+            return Err(invalid(
+                "scene_graph.part_classes",
+                format!("empty class name {c:?}"),
+            ));
+        }
+        if let Some(c) = self
+            .container_classes
+            .iter()
+            .find(|c| self.part_classes.contains(c))
+        {
+            return Err(invalid(
+                "scene_graph.container_classes",
+                format!("{c:?} is also a part class"),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Dynamic update: obsolete-voxel removal (Eq. 8-12) and the guards that keep a wrong bag or
+/// pose from wiping the memory.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct UpdateConfig {
+    /// δ_z: a voxel is obsolete when the observed surface lies this far behind it, metres.
+    pub delta_z_m: f32,
+    /// δ'_z: ... or this far behind it with a colour difference above `delta_c`, metres.
+    pub delta_z_color_m: f32,
+    /// δ_c: colour difference (Euclidean, RGB in [0, 1]) for the second rule.
+    pub delta_c: f32,
+    /// An object losing more than this fraction of its voxels is removed.
+    pub remove_object_fraction: f32,
+    /// New objects found by an update need this many detections (the scan needs
+    /// `association.min_detections`).
+    pub min_detections: u32,
+    /// Refuse an update whose depth contradicts more than this fraction of the mapped voxels
+    /// it sees (a wrong pose or another home; a real change contradicts only the moved parts).
+    pub max_contradicted_fraction: f32,
+    /// Refuse an update that would remove more than this fraction of the map's voxels.
+    pub max_removed_fraction: f32,
+    /// Pixels of margin around a voxel's projected footprint searched for the observed depth
+    /// (the visibility test: a voxel is contradicted only if every nearby pixel sees behind it).
+    pub window_margin_px: u32,
+    /// A new object of the same class as a removed one takes back its id (it moved) when their
+    /// visual + text similarity (Eq. 6 without geometry, in [0, 1]) reaches this.
+    pub reidentify_similarity: f32,
+}
+
+impl Default for UpdateConfig {
+    fn default() -> Self {
+        Self {
+            delta_z_m: 0.02,
+            delta_z_color_m: 0.01,
+            delta_c: 0.1,
+            remove_object_fraction: 0.5,
+            min_detections: 2,
+            max_contradicted_fraction: 0.5,
+            max_removed_fraction: 0.3,
+            window_margin_px: 1,
+            reidentify_similarity: 0.9,
+        }
+    }
+}
+
+impl UpdateConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive("update.delta_z_m", self.delta_z_m)?;
+        positive("update.delta_z_color_m", self.delta_z_color_m)?;
+        if self.delta_z_color_m > self.delta_z_m {
+            return Err(invalid(
+                "update.delta_z_color_m",
+                format!(
+                    "{} must not exceed update.delta_z_m = {} (the colour rule is the finer one)",
+                    self.delta_z_color_m, self.delta_z_m
+                ),
+            ));
+        }
+        in_range("update.delta_c", self.delta_c, 0.0, 1.8)?;
+        in_range(
+            "update.remove_object_fraction",
+            self.remove_object_fraction,
+            0.0,
+            1.0,
+        )?;
+        in_range("update.min_detections", self.min_detections, 1.0, 1000.0)?;
+        in_range(
+            "update.max_contradicted_fraction",
+            self.max_contradicted_fraction,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "update.max_removed_fraction",
+            self.max_removed_fraction,
+            0.0,
+            1.0,
+        )?;
+        in_range("update.window_margin_px", self.window_margin_px, 0.0, 20.0)?;
+        in_range(
+            "update.reidentify_similarity",
+            self.reidentify_similarity,
+            0.0,
+            1.0,
+        )?;
+        Ok(())
+    }
+}

@@ -1,0 +1,156 @@
+//! Sections of perception: detection filters and embeddings.
+
+use super::{ConfigError, in_range, invalid};
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// Per-frame detection filters (DovSG `filter_gsam2_obs` and `mask_subtract_contained`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectionConfig {
+    /// Smallest mask kept, pixels (DovSG: 25).
+    pub min_mask_area_px: u32,
+    /// Largest mask kept, as a fraction of the image area (DovSG: 0.3).
+    pub max_mask_area_fraction: f32,
+    /// Lowest detector score kept (DovSG: 0.25).
+    pub min_confidence: f32,
+    /// Box j counts as inside box i when area(i ∩ j) / area(j) exceeds this (DovSG th1: 0.8).
+    pub contained_min_inside_ratio: f32,
+    /// ... and box i is clearly bigger: area(i ∩ j) / area(i) below this (DovSG th2: 0.7).
+    pub contained_max_container_ratio: f32,
+}
+
+impl Default for DetectionConfig {
+    fn default() -> Self {
+        Self {
+            min_mask_area_px: 25,
+            max_mask_area_fraction: 0.3,
+            min_confidence: 0.25,
+            contained_min_inside_ratio: 0.8,
+            contained_max_container_ratio: 0.7,
+        }
+    }
+}
+
+impl DetectionConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        in_range(
+            "detection.min_mask_area_px",
+            self.min_mask_area_px as f64,
+            1.0,
+            1e8,
+        )?;
+        if !(self.max_mask_area_fraction > 0.0 && self.max_mask_area_fraction <= 1.0) {
+            return Err(invalid(
+                "detection.max_mask_area_fraction",
+                format!("{} must be in (0, 1]", self.max_mask_area_fraction),
+            ));
+        }
+        in_range(
+            "detection.min_confidence",
+            self.min_confidence as f64,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "detection.contained_min_inside_ratio",
+            self.contained_min_inside_ratio as f64,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "detection.contained_max_container_ratio",
+            self.contained_max_container_ratio as f64,
+            0.0,
+            1.0,
+        )?;
+        Ok(())
+    }
+}
+
+/// Which text embedder gives the class-name features of Eq. 6.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TextBackend {
+    /// all-MiniLM-L6-v2 run by candle (needs the weights in `text_model_dir`).
+    Minilm,
+    /// Offline hashed vectors: exact class-name identity, no semantics.
+    Hashed,
+}
+
+/// Which image embedder gives the visual features of Eq. 6.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ImageBackend {
+    /// Masked colour + gradient histogram, a stand-in for CLIP (not CLIP).
+    Histogram,
+}
+
+/// Features of detections (DovSG `compute_clip_features`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EmbeddingConfig {
+    /// Text embedder of class names.
+    pub text_backend: TextBackend,
+    /// Directory of the text model (config.json, tokenizer.json, model.safetensors). A
+    /// relative path is taken from the crate root; `.ci/run` fetches the default one.
+    pub text_model_dir: PathBuf,
+    /// Texts per forward pass of the text model.
+    pub text_batch_size: usize,
+    /// Most class names kept in the text-feature cache (entries; no eviction).
+    pub text_cache_capacity: usize,
+    /// Image embedder of crops.
+    pub image_backend: ImageBackend,
+    /// Weight of the masked crop in the fused image feature; the padded crop gets the rest
+    /// (DovSG: 0.75).
+    pub masked_crop_weight: f32,
+    /// Padding around the detection box for both crops, pixels (DovSG: 20).
+    pub crop_padding_px: u32,
+}
+
+impl Default for EmbeddingConfig {
+    fn default() -> Self {
+        Self {
+            text_backend: TextBackend::Minilm,
+            text_model_dir: PathBuf::from("models/all-minilm-l6-v2"),
+            text_batch_size: 32,
+            text_cache_capacity: 4096,
+            image_backend: ImageBackend::Histogram,
+            masked_crop_weight: 0.75,
+            crop_padding_px: 20,
+        }
+    }
+}
+
+impl EmbeddingConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.text_model_dir.as_os_str().is_empty() {
+            return Err(invalid("embedding.text_model_dir", "must not be empty"));
+        }
+        in_range(
+            "embedding.text_batch_size",
+            self.text_batch_size as f64,
+            1.0,
+            4096.0,
+        )?;
+        in_range(
+            "embedding.text_cache_capacity",
+            self.text_cache_capacity as f64,
+            0.0,
+            1e7,
+        )?;
+        in_range(
+            "embedding.masked_crop_weight",
+            self.masked_crop_weight as f64,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "embedding.crop_padding_px",
+            self.crop_padding_px as f64,
+            0.0,
+            10_000.0,
+        )?;
+        Ok(())
+    }
+}
