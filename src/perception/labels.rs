@@ -85,3 +85,89 @@ pub fn detections_from_labels(
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::image::MaskImage;
+    use crate::msg::vision_msgs::{
+        BoundingBox2D, Detection2D, Detection2DArray, ObjectHypothesis, ObjectHypothesisWithPose,
+    };
+
+    fn det(id: &str, class: &str, score: f64) -> Detection2D {
+        Detection2D {
+            id: id.to_string(),
+            results: if class.is_empty() {
+                vec![]
+            } else {
+                vec![ObjectHypothesisWithPose {
+                    hypothesis: ObjectHypothesis {
+                        class_id: class.to_string(),
+                        score,
+                    },
+                    ..Default::default()
+                }]
+            },
+            bbox: BoundingBox2D::default(),
+            ..Default::default()
+        }
+    }
+
+    fn labels(dets: Vec<Detection2D>, w: u32, h: u32) -> FrameDetections {
+        let mut mask = MaskImage::new(w, h);
+        for v in 0..h / 2 {
+            for u in 0..w / 2 {
+                mask.data[(v * w + u) as usize] = 7;
+            }
+        }
+        FrameDetections {
+            array: Detection2DArray {
+                detections: dets,
+                ..Default::default()
+            },
+            mask,
+        }
+    }
+
+    #[test]
+    fn converts_good_detections_and_counts_the_bad() {
+        let l = labels(
+            vec![
+                det("7", "mug", 0.9),
+                det("x", "mug", 0.9),
+                det("0", "mug", 0.9),
+                det("8", "cup", 0.9),
+                det("7", "", 0.9),
+                det("7", "bowl", f64::NAN),
+            ],
+            8,
+            6,
+        );
+        let mut counts = LabelCounts::default();
+        let out = detections_from_labels(&l, 8, 6, &mut counts);
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0].class_name, "mug");
+        assert_eq!(out[0].mask.area(), 12);
+        // The message's box is empty, so the mask's box is used.
+        assert_eq!(out[0].bbox.area(), 12.0);
+        assert_eq!(
+            counts,
+            LabelCounts {
+                converted: 1,
+                bad_id: 2,
+                no_class: 1,
+                empty_mask: 1,
+                bad_score: 1,
+                mask_size_mismatch: 0,
+            }
+        );
+    }
+
+    #[test]
+    fn a_mask_of_the_wrong_size_drops_the_frame_detections() {
+        let l = labels(vec![det("7", "mug", 0.9), det("7", "cup", 0.8)], 8, 6);
+        let mut counts = LabelCounts::default();
+        assert!(detections_from_labels(&l, 16, 12, &mut counts).is_empty());
+        assert_eq!(counts.mask_size_mismatch, 2);
+    }
+}
