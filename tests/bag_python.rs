@@ -1,6 +1,7 @@
 //! An independent reader and writer: Foxglove's Python `mcap` + `mcap-ros2-support` decode
 //! every message dovsg writes, and dovsg reads what `mcap_ros2.writer` writes, field by field.
-//! Needs `pip install mcap mcap-ros2-support` (`.ci/run` installs them).
+//! Needs `pip install mcap mcap-ros2-support` (`.ci/run` installs them; so does this test when
+//! they are missing).
 
 mod common;
 
@@ -14,6 +15,7 @@ use std::path::Path;
 use std::process::Command;
 
 fn python(script: &str, args: &[&str]) -> Value {
+    ensure_reader();
     let script = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/python")
         .join(script);

@@ -3,6 +3,8 @@
 //! into a posed frame with detections, and an independent reader (Python `mcap-ros2-support`)
 //! decodes every message.
 
+mod common;
+
 use serde_json::Value;
 use std::path::Path;
 use std::process::Command;
@@ -88,6 +90,7 @@ fn synth_is_deterministic_complete_and_readable_by_others() -> Result<(), Box<dy
     assert_eq!(frames["frames"], 12);
     assert_eq!(frames["frames_without_detections"], 0);
     // The independent reader decodes every message, with the same counts.
+    common::ensure_reader();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/mcap_dump.py");
     let out = Command::new("python3").arg(&script).arg(&scan).output()?;
     assert!(

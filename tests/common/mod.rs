@@ -371,3 +371,28 @@ pub fn write_scene(path: &std::path::Path, o: &SceneOptions) -> Result<(), dovsg
     }
     w.finish()
 }
+
+/// Installs the independent reader once if Python cannot import it.
+pub fn ensure_reader() {
+    static INSTALL: std::sync::Once = std::sync::Once::new();
+    INSTALL.call_once(|| {
+        let have = std::process::Command::new("python3")
+            .args(["-c", "import mcap, mcap_ros2"])
+            .status()
+            .is_ok_and(|s| s.success());
+        if !have {
+            let ok = std::process::Command::new("python3")
+                .args([
+                    "-m",
+                    "pip",
+                    "install",
+                    "--quiet",
+                    "mcap>=1.2",
+                    "mcap-ros2-support>=0.5",
+                ])
+                .status()
+                .is_ok_and(|s| s.success());
+            assert!(ok, "pip install mcap mcap-ros2-support failed");
+        }
+    });
+}
