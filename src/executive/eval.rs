@@ -14,8 +14,8 @@ use crate::sim::ChangeLevel;
 use crate::sim::NoiseSelection;
 use crate::sim::scene::Scene;
 use crate::sim::score::{
-    ChangeScores, GraphScores, MATCH_DISTANCE_M, Matching, ObjectScores, Truth, match_objects,
-    observed_centroids, score_changes, score_graph, score_objects,
+    ChangeScores, GraphScores, MATCH_DISTANCE_M, Matching, ObjectScores, Truth, local_sga,
+    match_objects, observed_centroids, score_changes, score_graph, score_objects,
 };
 use crate::sim::trajectory::scan_loop;
 use serde::Serialize;
@@ -49,6 +49,8 @@ pub struct LevelResult {
     pub level: String,
     pub scores: StepScores,
     pub changes: ChangeScores,
+    /// SGA over the changed part of the graph only (see `score::local_sga`).
+    pub local_sga: bool,
     pub update_seconds: f64,
     /// The update was refused by a guard (and the memory kept).
     pub refused: Option<String>,
@@ -84,6 +86,8 @@ pub struct LevelSummary {
     pub scda: Real,
     /// Share of seeds whose updated graph is exactly right.
     pub sga: Real,
+    /// Share of seeds whose changed part of the graph is exactly right.
+    pub local_sga: Real,
     pub object_recall: Real,
     pub object_precision: Real,
     pub edge_precision: Real,
@@ -252,6 +256,7 @@ pub fn evaluate_seed(
         };
         let (doc, matching, scores) = score_memory(&memory, &truth)?;
         let changes = score_changes(&doc, &matching, &lv.changes, MATCH_DISTANCE_M);
+        let local = local_sga(&doc, &truth, &matching, &lv.changes);
         observer(&Step {
             name,
             memory: &memory,
@@ -270,6 +275,7 @@ pub fn evaluate_seed(
             level: name.to_string(),
             scores,
             changes,
+            local_sga: local,
             update_seconds: t.0.first().map(|x| x.1).unwrap_or(0.0),
             refused,
             removed,
@@ -322,6 +328,7 @@ pub fn evaluate(config: &Config, opts: &EvalOptions) -> Result<EvalReport, ExecE
                 rs.iter()
                     .map(|r| if r.scores.graph.sga { 1.0 } else { 0.0 }),
             ),
+            local_sga: mean(rs.iter().map(|r| if r.local_sga { 1.0 } else { 0.0 })),
             object_recall: mean(rs.iter().map(|r| r.scores.objects.recall)),
             object_precision: mean(rs.iter().map(|r| r.scores.objects.precision)),
             edge_precision: mean(rs.iter().map(|r| r.scores.graph.edge_precision)),
@@ -391,13 +398,14 @@ impl EvalReport {
         if !self.levels.is_empty() {
             out.push_str("\ndynamic update (shaped like the paper's Table I)\n");
             out.push_str(&format!(
-                "{:<11} {:>5} {:>9} {:>11} {:>8} {:>10} {:>7} {:>7} {:>7} {:>7} {:>9}\n",
+                "{:<11} {:>5} {:>9} {:>11} {:>8} {:>10} {:>10} {:>7} {:>7} {:>7} {:>7} {:>9}\n",
                 "level",
                 "seeds",
                 "SCDA",
                 "paper SCDA",
                 "SGA",
                 "paper SGA",
+                "SGA local",
                 "objR",
                 "objP",
                 "edgeP",
@@ -406,13 +414,14 @@ impl EvalReport {
             ));
             for l in &self.levels {
                 out.push_str(&format!(
-                    "{:<11} {:>5} {:>8.1}% {:>11} {:>7.1}% {:>10} {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>9.2}\n",
+                    "{:<11} {:>5} {:>8.1}% {:>11} {:>7.1}% {:>10} {:>9.1}% {:>7.3} {:>7.3} {:>7.3} {:>7.3} {:>9.2}\n",
                     l.level,
                     l.seeds,
                     100.0 * l.scda,
                     PAPER_SCDA,
                     100.0 * l.sga,
                     PAPER_SGA,
+                    100.0 * l.local_sga,
                     l.object_recall,
                     l.object_precision,
                     l.edge_precision,

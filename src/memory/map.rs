@@ -61,7 +61,7 @@ impl ObjectMap {
     }
 
     /// Merge pass: repeatedly fuses the most similar pairs above `merge_similarity` until none
-    /// is left. The object with more detections survives and keeps its id (ties: lower id).
+    /// is left. The older object (lower id) survives and keeps its id.
     /// Only pairs with at least one object in `involving` are considered (what a build or an
     /// update touched). Returns the merges made as (survivor, absorbed) ids.
     pub fn merge_pass(
@@ -86,14 +86,9 @@ impl ObjectMap {
                 return merges;
             }
             for (a, b, _) in pairs {
-                let (keep, gone) = {
-                    let (oa, ob) = (&self.objects[&a], &self.objects[&b]);
-                    if ob.n_detections > oa.n_detections {
-                        (b, a)
-                    } else {
-                        (a, b)
-                    }
-                };
+                // The older object (lower id: ids only grow) survives, so an object that an
+                // update re-observed in pieces keeps the id it had.
+                let (keep, gone) = (a.min(b), a.max(b));
                 if let Some(g) = self.objects.remove(&gone)
                     && let Some(k) = self.objects.get_mut(&keep)
                 {
@@ -284,7 +279,7 @@ mod tests {
     }
 
     #[test]
-    fn merge_pass_fuses_fragments_into_the_stronger_object() {
+    fn merge_pass_fuses_fragments_into_the_oldest_object() {
         let mut m = ObjectMap::new(0.01);
         let big: Vec<VoxelKey> = (0..30).map(|x| [x, 0, 0]).collect();
         let a = m.insert_new(obj("mug", &big[..10], 1, 2, 0.5));
@@ -293,9 +288,10 @@ mod tests {
         let all: BTreeSet<u32> = m.objects.keys().copied().collect();
         let merges = m.merge_pass(&AssociationConfig::default(), &all, &[]);
         assert_eq!(merges.len(), 2);
-        assert!(merges.iter().all(|(keep, _)| *keep == b));
-        assert_eq!(m.objects.keys().copied().collect::<Vec<_>>(), vec![b]);
-        assert_eq!(m.objects[&b].n_detections, 9);
-        assert!(!m.objects.contains_key(&a) && !m.objects.contains_key(&c));
+        assert!(merges.iter().all(|(keep, _)| *keep == a));
+        assert_eq!(m.objects.keys().copied().collect::<Vec<_>>(), vec![a]);
+        assert_eq!(m.objects[&a].n_detections, 9);
+        assert_eq!(m.objects[&a].voxels.len(), 30, "the union of all three");
+        assert!(!m.objects.contains_key(&b) && !m.objects.contains_key(&c));
     }
 }

@@ -406,3 +406,37 @@ pub fn score_changes(
     out.scda = ratio(correct, total);
     out
 }
+
+/// SGA restricted to the changed part of the graph: the edges of every changed object, of its
+/// support before and after, and of everything standing on those, are exactly right. The
+/// whole-graph SGA also fails for a pen missed in a far corner at scan time; this one says
+/// whether the update itself was right.
+pub fn local_sga(
+    map: &SceneGraphJson,
+    truth: &Truth<'_>,
+    matching: &Matching,
+    changes: &[super::change::Change],
+) -> bool {
+    let true_set = true_edges(truth);
+    let mapped = mapped_edges(map, matching);
+    let mut children: BTreeSet<u32> = BTreeSet::new();
+    for c in changes {
+        children.insert(c.object_id);
+        for p in [c.parent_before, c.parent_after].into_iter().flatten() {
+            children.insert(p);
+            children.extend(true_set.iter().filter(|e| e.1 == Some(p)).map(|e| e.0));
+        }
+        children.extend(
+            true_set
+                .iter()
+                .filter(|e| e.1 == Some(c.object_id))
+                .map(|e| e.0),
+        );
+    }
+    let expected: BTreeSet<u32> = truth.expected().iter().map(|t| t.id).collect();
+    children.retain(|c| expected.contains(c));
+    let of = |set: &BTreeSet<TrueEdge>, c: u32| -> Vec<TrueEdge> {
+        set.iter().filter(|e| e.0 == c).copied().collect()
+    };
+    children.iter().all(|&c| of(&true_set, c) == of(&mapped, c))
+}
