@@ -377,7 +377,15 @@ fn fuzz_regressions_do_not_panic() -> Result<(), Box<dyn std::error::Error>> {
             assert!(info.message_count >= info.topics.iter().map(|t| t.count).max().unwrap_or(0));
             let _ = info.to_string();
             for m in r.messages(&[])?.take(1000) {
-                let _ = m;
+                // Decode images too: a header claiming a huge size must not allocate it.
+                if let Ok(m) = m
+                    && m.channel.schema_name == "sensor_msgs/msg/Image"
+                    && let Ok(img) = m.decode::<Image>()
+                {
+                    let _ = dovsg::bag::image::rgb_from_msg(&img);
+                    let _ = dovsg::bag::image::depth_from_msg(&img);
+                    let _ = dovsg::bag::image::mask_from_msg(&img);
+                }
             }
         }
         n += 1;

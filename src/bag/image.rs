@@ -32,6 +32,14 @@ fn rows(img: &Image, bytes_per_pixel: u64) -> Result<impl Iterator<Item = &[u8]>
         .map(move |r| &r[..row]))
 }
 
+/// Output capacity for an image: never trust `width * height` from the message (a corrupt
+/// header claims terabytes); a valid image has at least one byte per pixel in `data`.
+fn pixel_capacity(img: &Image) -> usize {
+    (img.width as usize)
+        .saturating_mul(img.height as usize)
+        .min(img.data.len())
+}
+
 /// Colour image as RGB8.
 pub fn rgb_from_msg(img: &Image) -> Result<RgbImage, BagError> {
     let (bpp, order): (u64, [usize; 3]) = match img.encoding.as_str() {
@@ -46,7 +54,7 @@ pub fn rgb_from_msg(img: &Image) -> Result<RgbImage, BagError> {
             });
         }
     };
-    let mut data = Vec::with_capacity(img.width as usize * img.height as usize * 3);
+    let mut data = Vec::with_capacity(pixel_capacity(img).saturating_mul(3));
     for row in rows(img, bpp)? {
         if bpp == 3 && order == [0, 1, 2] {
             data.extend_from_slice(row);
@@ -74,7 +82,7 @@ fn u16_at(px: &[u8], big_endian: bool) -> u16 {
 /// Depth in metres: `16UC1`/`mono16` are millimetres (0 = none), `32FC1` metres.
 pub fn depth_from_msg(img: &Image) -> Result<DepthImage, BagError> {
     let be = img.is_bigendian != 0;
-    let mut data: Vec<Real> = Vec::with_capacity(img.width as usize * img.height as usize);
+    let mut data: Vec<Real> = Vec::with_capacity(pixel_capacity(img));
     match img.encoding.as_str() {
         "16UC1" | "mono16" => {
             for row in rows(img, 2)? {
@@ -110,7 +118,7 @@ pub fn depth_from_msg(img: &Image) -> Result<DepthImage, BagError> {
 /// Instance-id mask: pixel = detection id, 0 = none.
 pub fn mask_from_msg(img: &Image) -> Result<MaskImage, BagError> {
     let be = img.is_bigendian != 0;
-    let mut data = Vec::with_capacity(img.width as usize * img.height as usize);
+    let mut data = Vec::with_capacity(pixel_capacity(img));
     match img.encoding.as_str() {
         "16UC1" | "mono16" => {
             for row in rows(img, 2)? {
@@ -219,6 +227,17 @@ mod tests {
         let mask = mask_from_msg(&img("16UC1", 1, 1, 2, vec![7, 1], 0))?;
         assert_eq!(mask.data, vec![263]);
         Ok(())
+    }
+
+    /// Found by the bag_reader fuzzer: a header claiming a huge image over a few bytes of
+    /// data must be a layout error, not a terabyte allocation.
+    #[test]
+    fn huge_claimed_size_is_an_error_not_an_allocation() {
+        let huge = img("rgb8", 1 << 30, 1 << 20, 3 << 30, vec![0; 22], 0);
+        assert!(matches!(rgb_from_msg(&huge), Err(BagError::ImageLayout { .. })));
+        let huge = img("16UC1", 1 << 30, 1 << 20, 2 << 30, vec![0; 22], 0);
+        assert!(matches!(depth_from_msg(&huge), Err(BagError::ImageLayout { .. })));
+        assert!(matches!(mask_from_msg(&huge), Err(BagError::ImageLayout { .. })));
     }
 
     #[test]
