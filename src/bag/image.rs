@@ -234,10 +234,19 @@ mod tests {
     #[test]
     fn huge_claimed_size_is_an_error_not_an_allocation() {
         let huge = img("rgb8", 1 << 30, 1 << 20, 3 << 30, vec![0; 22], 0);
-        assert!(matches!(rgb_from_msg(&huge), Err(BagError::ImageLayout { .. })));
+        assert!(matches!(
+            rgb_from_msg(&huge),
+            Err(BagError::ImageLayout { .. })
+        ));
         let huge = img("16UC1", 1 << 30, 1 << 20, 2 << 30, vec![0; 22], 0);
-        assert!(matches!(depth_from_msg(&huge), Err(BagError::ImageLayout { .. })));
-        assert!(matches!(mask_from_msg(&huge), Err(BagError::ImageLayout { .. })));
+        assert!(matches!(
+            depth_from_msg(&huge),
+            Err(BagError::ImageLayout { .. })
+        ));
+        assert!(matches!(
+            mask_from_msg(&huge),
+            Err(BagError::ImageLayout { .. })
+        ));
     }
 
     #[test]

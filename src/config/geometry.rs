@@ -101,6 +101,12 @@ pub struct DbscanConfig {
     /// Clusters whose box comes this close to the kept ones are kept too, metres (0 keeps
     /// only the largest cluster, as DovSG; joints hidden by a table top split off its legs).
     pub attach_distance_m: f32,
+    /// Clusters holding at least this share of the largest cluster's points are kept when
+    /// their box comes within `attach_large_distance_m` (0 = off): the back and the seat of a
+    /// chair under a table, split by the table top in the view.
+    pub attach_large_share: f32,
+    /// See `attach_large_share`, metres.
+    pub attach_large_distance_m: f32,
 }
 
 impl Default for DbscanConfig {
@@ -113,6 +119,8 @@ impl Default for DbscanConfig {
             eps_max_samples: 2000,
             keep_all_below_points: 5,
             attach_distance_m: 0.05,
+            attach_large_share: 0.2,
+            attach_large_distance_m: 0.35,
         }
     }
 }
@@ -129,6 +137,18 @@ impl DbscanConfig {
         }
         positive("dbscan.eps_max_m", self.eps_max_m)?;
         in_range("dbscan.attach_distance_m", self.attach_distance_m, 0.0, 1.0)?;
+        in_range(
+            "dbscan.attach_large_share",
+            self.attach_large_share,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "dbscan.attach_large_distance_m",
+            self.attach_large_distance_m,
+            0.0,
+            2.0,
+        )?;
         Ok(())
     }
 }

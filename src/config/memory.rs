@@ -24,6 +24,13 @@ pub struct AssociationConfig {
     pub merge_every_keyframes: u32,
     /// Re-run DBSCAN denoising on every object every this many keyframes.
     pub denoise_every_keyframes: u32,
+    /// A detection is associated (or two objects merged) only when the raw cosine of their
+    /// text features reaches this (-1 = off, as DovSG). Not in the paper: with normalised
+    /// cosines Eq. 6 reaches δ_sim 0.75 from full geometric overlap alone (0.5 + 0.4·0.5 +
+    /// 0.1·0.5), so a pen lying on a table joins the table and its votes can relabel it.
+    /// 0.65 keeps near-synonyms together (MiniLM: mug·cup 0.71) and separates the rest
+    /// (cabinet·drawer 0.59, shelf·table 0.47); exact class-name features give 1 or 0.
+    pub min_text_cosine: f32,
     /// Objects with fewer voxels are dropped at the end of a build.
     pub min_voxels: u32,
     /// Objects with fewer fused detections are dropped at the end of a scan.
@@ -41,6 +48,7 @@ impl Default for AssociationConfig {
             merge_similarity: 0.8,
             merge_every_keyframes: 20,
             denoise_every_keyframes: 20,
+            min_text_cosine: 0.65,
             min_voxels: 10,
             min_detections: 3,
         }
@@ -62,6 +70,12 @@ impl AssociationConfig {
             ));
         }
         in_range("association.delta_sim", self.delta_sim, 0.0, 1.0)?;
+        in_range(
+            "association.min_text_cosine",
+            self.min_text_cosine,
+            -1.0,
+            1.0,
+        )?;
         positive("association.delta_nn_m", self.delta_nn_m)?;
         in_range(
             "association.merge_similarity",

@@ -232,8 +232,12 @@ pub fn denoise(points: &[Point3], config: &DbscanConfig) -> Result<Denoised, Geo
     let clustering = dbscan_with_tree(&tree, eps, config.min_points)?;
     match clustering.largest() {
         Some((label, size)) if size >= config.keep_all_below_points => {
-            let kept =
-                attach_near_clusters(points, &clustering, label, config.attach_distance_m as f64);
+            let rule = AttachRule {
+                any_within_m: config.attach_distance_m as f64,
+                large_share: config.attach_large_share as f64,
+                large_within_m: config.attach_large_distance_m as f64,
+            };
+            let kept = attach_near_clusters(points, &clustering, label, &rule);
             Ok(Denoised {
                 kept,
                 eps: Some(eps),
@@ -250,21 +254,48 @@ pub fn denoise(points: &[Point3], config: &DbscanConfig) -> Result<Denoised, Geo
     }
 }
 
-/// The largest cluster plus every cluster whose box comes within `attach_m` of the boxes kept
-/// so far (repeatedly). DovSG keeps the largest cluster only (`attach_m = 0`); but a table
-/// seen from above splits into its top and its legs where the top's edge hides the joints,
-/// and dropping the legs makes the table float. Noise clusters (flying pixels, background
-/// seen through a mask's edge) lie far from the object and stay out. Indices ascending.
+/// Which clusters besides the largest one `denoise` keeps.
+struct AttachRule {
+    /// Any cluster whose box comes this close to the kept ones, metres.
+    any_within_m: f64,
+    /// Clusters with at least this share of the largest cluster's points...
+    large_share: f64,
+    /// ...whose box comes this close to the kept ones, metres.
+    large_within_m: f64,
+}
+
+/// The largest cluster plus every cluster whose box comes within `any_within_m` of the boxes
+/// kept so far, or within `large_within_m` when it holds at least `large_share` of the largest
+/// cluster's points (repeatedly). DovSG keeps the largest cluster only; but a table seen from
+/// above splits into its top and its legs where the top's edge hides the joints, and a chair
+/// pushed under a table shows its back above the table top and its seat below it: dropping
+/// all but the largest piece leaves a fragment whose pieces differ from view to view, so
+/// views stop associating. Noise (flying pixels, background seen through a mask's edge) is
+/// thin and sparse: DBSCAN leaves it unclustered or in small clusters. Indices ascending.
 fn attach_near_clusters(
     points: &[Point3],
     clustering: &Clustering,
     largest: i32,
-    attach_m: f64,
+    rule: &AttachRule,
 ) -> Vec<usize> {
     let n = clustering.n_clusters;
-    if attach_m <= 0.0 || n <= 1 {
+    if (rule.any_within_m <= 0.0 && rule.large_within_m <= 0.0) || n <= 1 {
         return clustering.members(largest);
     }
+    let mut size = vec![0usize; n];
+    for &l in &clustering.labels {
+        if l >= 0 {
+            size[l as usize] += 1;
+        }
+    }
+    let large_min = rule.large_share * size[largest as usize] as f64;
+    let reach = |c: usize| {
+        if size[c] as f64 >= large_min {
+            rule.any_within_m.max(rule.large_within_m)
+        } else {
+            rule.any_within_m
+        }
+    };
     let mut lo = vec![[f64::INFINITY; 3]; n];
     let mut hi = vec![[f64::NEG_INFINITY; 3]; n];
     for (p, &l) in points.iter().zip(&clustering.labels) {
@@ -287,7 +318,7 @@ fn attach_near_clusters(
     loop {
         let mut grew = false;
         for c in 0..n {
-            if !keep[c] && (0..n).any(|k| keep[k] && gap(k, c) <= attach_m) {
+            if !keep[c] && (0..n).any(|k| keep[k] && gap(k, c) <= reach(c)) {
                 keep[c] = true;
                 grew = true;
             }
@@ -444,6 +475,47 @@ mod tests {
         );
         let eps = d.eps.expect("eps");
         assert!(eps > 0.0 && eps < 0.02, "{eps}");
+        Ok(())
+    }
+
+    /// A chair pushed under a table: the table top hides the middle of its back, so the view
+    /// holds the top of the back (above the table) and the seat (below it), 0.29 m apart.
+    /// Both are large pieces of the object and stay; a small blob as far away does not.
+    #[test]
+    fn denoise_keeps_large_pieces_split_by_an_occluder() -> Result<(), GeometryError> {
+        let grid = |x0: f32, y0: f32, z: f32, nx: usize, ny: usize| {
+            (0..nx).flat_map(move |i| {
+                (0..ny).map(move |j| Point3::new(x0 + i as f32 * 0.01, y0 + j as f32 * 0.01, z))
+            })
+        };
+        let mut pts: Vec<Point3> = grid(0.0, 0.0, 0.47, 40, 40).collect(); // seat, 1600
+        // The back's top: a vertical 40 x 12 slab from z 0.78 to 0.89 at the seat's rear edge.
+        pts.extend((0..12).flat_map(|k| {
+            (0..40).map(move |i| Point3::new(i as f32 * 0.01, 0.0, 0.78 + k as f32 * 0.01))
+        }));
+        let back = 1600..pts.len();
+        let blob_start = pts.len();
+        pts.extend(grid(0.0, 0.0, 0.80, 6, 6).map(|p| Point3::new(p.x + 0.8, p.y, p.z)));
+        let d = denoise(&pts, &DbscanConfig::default())?;
+        assert!(d.n_clusters >= 3, "{}", d.n_clusters);
+        assert!(
+            back.clone().all(|i| d.kept.contains(&i)),
+            "the back's top stays"
+        );
+        assert!(
+            d.kept.iter().all(|&i| i < blob_start),
+            "the small far blob goes"
+        );
+        let dovsg = DbscanConfig {
+            attach_large_share: 0.0,
+            attach_large_distance_m: 0.0,
+            ..DbscanConfig::default()
+        };
+        let d = denoise(&pts, &dovsg)?;
+        assert!(
+            d.kept.iter().all(|&i| i < 1600),
+            "largest piece only without the rule"
+        );
         Ok(())
     }
 

@@ -111,7 +111,7 @@ pub fn associate(
                 let Some(obj_box) = object_boxes.get(id) else {
                     continue;
                 };
-                if !boxes_overlap(det_box, obj_box, margin) {
+                if !boxes_overlap(det_box, obj_box, margin) || !same_kind_of_thing(det, obj, cfg) {
                     continue;
                 }
                 let sim = similarity(det, obj, &offsets, cfg);
@@ -132,6 +132,18 @@ fn compatible(a: &MapObject, b: &MapObject, part_classes: &[String]) -> bool {
         (true, true) => a.class == b.class,
         _ => false,
     }
+}
+
+/// The text gate (`association.min_text_cosine`): with normalised cosines, Eq. 6 reaches δ_sim
+/// from full geometric overlap alone, so without it a pen lying on a table (every pen voxel
+/// within δ_nn of the table top) joins the table and may relabel it by votes.
+/// Objects without comparable text features (none recorded) are not gated.
+fn same_kind_of_thing(a: &MapObject, b: &MapObject, cfg: &AssociationConfig) -> bool {
+    let (ta, tb) = (&a.text_feature, &b.text_feature);
+    cfg.min_text_cosine <= -1.0
+        || ta.is_empty()
+        || ta.len() != tb.len()
+        || 2.0 * normalized_cosine(ta, tb) - 1.0 >= cfg.min_text_cosine
 }
 
 /// Pairs of objects that the merge pass should fuse: their similarity (geometric part taken
@@ -162,7 +174,7 @@ pub fn merge_candidates(
                 continue;
             }
             let (oa, ob) = (&objects[a], &objects[b]);
-            if !compatible(oa, ob, part_classes) {
+            if !compatible(oa, ob, part_classes) || !same_kind_of_thing(oa, ob, cfg) {
                 continue;
             }
             let (small, large) = if oa.voxels.len() <= ob.voxels.len() {
@@ -306,5 +318,38 @@ mod tests {
             "object 1 takes part in one merge per pass: {pairs:?}"
         );
         assert_eq!((pairs[0].0, pairs[0].1), (1, 2));
+    }
+
+    /// A pen lying on a table: every pen voxel is within δ_nn of the table top and the colours
+    /// look alike, so Eq. 6 alone reaches δ_sim; the text gate keeps them apart, and lets a
+    /// near-synonym through.
+    #[test]
+    fn text_gate_keeps_a_pen_off_the_table() {
+        let mut cfg = AssociationConfig::default();
+        let table_top: Vec<VoxelKey> = (0..20)
+            .flat_map(|x| (0..20).map(move |y| [x, y, 0]))
+            .collect();
+        let mut table = obj(table_top, vec![1.0, 0.0]);
+        table.text_feature = vec![1.0, 0.0, 0.0];
+        let objects = BTreeMap::from([(1, table)]);
+        let boxes: BTreeMap<u32, KeyBox> = objects
+            .iter()
+            .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
+            .collect();
+        let mut pen = obj((5..15).map(|x| [x, 10, 1]), vec![1.0, 0.0]);
+        pen.text_feature = vec![0.0, 1.0, 0.0];
+        let mut table_again = obj((5..15).map(|x| [x, 10, 0]), vec![1.0, 0.0]);
+        table_again.text_feature = vec![0.8, 0.6, 0.0]; // raw cosine 0.8 with "table"
+        let dets = vec![pen, table_again];
+        let det_boxes: Vec<Option<KeyBox>> = dets.iter().map(|d| d.key_bounds()).collect();
+        let out = associate(&dets, &det_boxes, &objects, &boxes, 0.01, &cfg, &[]);
+        assert_eq!(out[0], None, "the pen starts its own object");
+        assert_eq!(out[1].map(|(id, _)| id), Some(1));
+        cfg.min_text_cosine = -1.0; // off: DovSG's behaviour
+        let out = associate(&dets, &det_boxes, &objects, &boxes, 0.01, &cfg, &[]);
+        let s = out[0]
+            .map(|(_, s)| s)
+            .expect("Eq. 6 alone joins the pen to the table");
+        assert_eq!(s.geometric, 1.0);
     }
 }
