@@ -108,6 +108,9 @@ pub struct SceneGraphConfig {
     pub on_floor_max_z_m: f32,
     /// "A on B" needs area(A ∩ B) / area(A) above this (footprints in xy).
     pub on_min_overlap: f32,
+    /// An object with no support found under it is on the floor (confidence 0.5): its contact
+    /// with the floor was hidden (a chair under a table). `false` leaves it without an edge.
+    pub unsupported_on_floor: bool,
     /// Support surfaces are cut from B's voxels from this far below A's lowest point (metres).
     pub support_band_below_m: f32,
     /// ... up to this far above it (tolerates noisy contact), metres.
@@ -127,6 +130,7 @@ impl Default for SceneGraphConfig {
         Self {
             on_floor_max_z_m: 0.15,
             on_min_overlap: 0.6,
+            unsupported_on_floor: true,
             support_band_below_m: 0.05,
             support_band_above_m: 0.02,
             part_classes: vec!["handle".to_string()],

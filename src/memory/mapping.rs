@@ -169,7 +169,13 @@ impl<'c> MapBuilder<'c> {
             &self.config.scene_graph.part_classes,
         );
         for (cand, m) in candidates.into_iter().zip(matches) {
-            tracing::trace!(class = %cand.class, voxels = cand.voxels.len(), matched = ?m.map(|x| x.0), "candidate");
+            tracing::trace!(
+                class = %cand.class,
+                voxels = cand.voxels.len(),
+                matched = ?m.map(|x| x.0),
+                bounds = ?cand.aabb(self.map.voxel_size),
+                "candidate"
+            );
             match m.and_then(|(id, _)| self.map.objects.get_mut(&id)) {
                 Some(obj) => {
                     obj.fuse(&cand);

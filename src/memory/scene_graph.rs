@@ -347,6 +347,10 @@ fn inside_edge(
     })
 }
 
+/// The floor fallback of `on_edge` applies while other objects lie under less than this share
+/// of the object's footprint (a table leg under a chair's seat is not a support).
+const UNSUPPORTED_MAX_COVERED: Real = 0.1;
+
 /// "on": on the floor when the lowest point is below `on_floor_max_z_m`; otherwise on the
 /// object below whose support surface covers more than `on_min_overlap` of the object's
 /// footprint, the highest such surface winning ("closest in height").
@@ -366,6 +370,8 @@ fn on_edge(
         });
     }
     let mut best: Option<(Real, Real, u32)> = None; // (surface height, overlap, id)
+    // Footprint cells with some object's voxels below the object (for the floor fallback).
+    let mut covered_below: BTreeSet<[i32; 2]> = BTreeSet::new();
     for b in all.iter().filter(|b| !b.is_part && b.id != obj.id) {
         // A support is strictly lower than what it carries.
         if b.min_z >= obj.min_z
@@ -375,6 +381,15 @@ fn on_edge(
             || b.aabb_max.y < obj.aabb_min.y
         {
             continue;
+        }
+        if cfg.unsupported_on_floor {
+            covered_below.extend(
+                b.keys
+                    .iter()
+                    .filter(|k| (k[2] as Real - 0.5) * s < obj.min_z)
+                    .map(|k| [k[0], k[1]])
+                    .filter(|c| obj.footprint.cells.binary_search(c).is_ok()),
+            );
         }
         let Some(surfaces) = supports.get(&b.id) else {
             continue;
@@ -388,12 +403,30 @@ fn on_edge(
             best = Some((top, overlap, b.id));
         }
     }
-    best.map(|(_, overlap, id)| Edge {
-        child: obj.id,
-        parent: Some(id),
-        relation: Relation::On,
-        confidence: overlap.min(1.0),
-    })
+    match best {
+        Some((_, overlap, id)) => Some(Edge {
+            child: obj.id,
+            parent: Some(id),
+            relation: Relation::On,
+            confidence: overlap.min(1.0),
+        }),
+        // Nothing in a home floats: an object with nothing under it stands on the floor on
+        // parts the cameras never saw (a chair pushed under a table shows its seat and the top
+        // of its back, not its legs). Something under much of it (a box overhanging a table
+        // edge) is a support we cannot decide on: no edge. Lower confidence: contact unseen.
+        None if cfg.unsupported_on_floor
+            && (covered_below.len() as Real)
+                < UNSUPPORTED_MAX_COVERED * obj.footprint.area_cells() as Real =>
+        {
+            Some(Edge {
+                child: obj.id,
+                parent: None,
+                relation: Relation::On,
+                confidence: 0.5,
+            })
+        }
+        _ => None,
+    }
 }
 
 #[cfg(test)]
@@ -558,6 +591,33 @@ mod tests {
         assert_eq!(parent(&g, 2), None);
     }
 
+    /// A chair pushed under a table, mapped without its legs (the table hid them): the table
+    /// is above it, one table leg stands inside its footprint; it stands on the floor.
+    #[test]
+    fn chair_without_legs_under_a_table_is_on_the_floor() {
+        let mut table = solid([0, 0, 72], [100, 60, 76]);
+        for (x, y) in [(0, 0), (96, 0), (0, 56), (96, 56)] {
+            table.extend(solid([x, y, 0], [x + 4, y + 4, 72]));
+        }
+        let mut chair = solid([-20, 40, 45], [22, 82, 49]); // seat, over the leg at (0, 56)
+        chair.extend(solid([-20, 79, 80], [22, 82, 91])); // the back's top above the table
+        let objects = [
+            ObjectGeometry {
+                id: 1,
+                class: "table",
+                keys: &table,
+            },
+            ObjectGeometry {
+                id: 2,
+                class: "chair",
+                keys: &chair,
+            },
+        ];
+        let g = SceneGraph::build(&objects, S, &SceneGraphConfig::default());
+        assert_eq!(parent(&g, 2), Some((None, Relation::On)));
+        assert_eq!(parent(&g, 1), Some((None, Relation::On)));
+    }
+
     #[test]
     fn empty_and_single_objects() {
         let g = SceneGraph::build(&[], S, &SceneGraphConfig::default());
@@ -571,6 +631,24 @@ mod tests {
             }],
             S,
             &SceneGraphConfig::default(),
+        );
+        let e = g.edges.get(&4).expect("nothing under it: on the floor");
+        assert_eq!(
+            (e.parent, e.relation, e.confidence),
+            (None, Relation::On, 0.5)
+        );
+        let strict = SceneGraphConfig {
+            unsupported_on_floor: false,
+            ..SceneGraphConfig::default()
+        };
+        let g = SceneGraph::build(
+            &[ObjectGeometry {
+                id: 4,
+                class: "pen",
+                keys: &one,
+            }],
+            S,
+            &strict,
         );
         assert!(g.edges.is_empty(), "a floating voxel has no support");
         let empty: Vec<VoxelKey> = Vec::new();
