@@ -12,4 +12,5 @@ pub mod geometry;
 pub mod memory;
 pub mod msg;
 pub mod perception;
+pub mod ros;
 pub mod sim;

@@ -1,0 +1,331 @@
+//! ROS 2 over real DDS: two nodes, each with its own participant, exchange messages inside a
+//! private network namespace so that nothing leaves loopback (DESIGN §8). Each DDS test runs
+//! itself again inside `unshare -n` and does its work there. Also checks, without DDS, that
+//! ros2-client's (RustDDS's) CDR serializer writes exactly the bytes `msg` writes.
+
+mod common;
+
+use common::*;
+use dovsg::msg::builtin_interfaces::Time;
+use dovsg::msg::nav_msgs::{MapMetaData, OccupancyGrid};
+use dovsg::msg::sensor_msgs::Image;
+use dovsg::msg::std_msgs::{Header, StringMsg};
+use dovsg::msg::{self, RosMessage};
+use dovsg::ros::{self, DdsMessage, Node, Publisher, Subscriber};
+use proptest::prelude::*;
+use rand::{Rng, RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::fmt::Debug;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+type TestResult = Result<(), Box<dyn std::error::Error>>;
+
+/// Set in the re-run test process once it is inside the namespace.
+const IN_NETNS_ENV: &str = "DOVSG_TEST_IN_NETNS";
+/// Brings up `lo` and routes multicast (SPDP discovery) to it, then runs the command.
+const NETNS_SCRIPT: &str = r#"ip link set lo up && ip route add 224.0.0.0/4 dev lo && exec "$@""#;
+/// Bound on every wait (discovery, delivery); nothing asserts on time otherwise.
+const TIMEOUT: Duration = Duration::from_secs(10);
+/// Sleep between polls of a subscriber.
+const POLL: Duration = Duration::from_millis(2);
+/// Publish again after this long without delivery (a sample sent before the reader matched
+/// is not resent to it, even on a reliable topic with volatile durability).
+const REPUBLISH: Duration = Duration::from_millis(500);
+
+/// Runs `body` inside a private network namespace. Outside one, it re-runs this test (by its
+/// exact name) under `unshare` and checks that the child ran it and passed.
+fn in_netns(test_name: &str, body: impl FnOnce() -> TestResult) -> TestResult {
+    if std::env::var_os(IN_NETNS_ENV).is_some() {
+        only_loopback()?;
+        return body();
+    }
+    let flags = unshare_flags().ok_or(
+        "cannot create a network namespace (`unshare -n` and `unshare -rn` both failed); \
+         DDS tests never run outside one",
+    )?;
+    let out = Command::new("unshare")
+        .args(flags)
+        .args(["sh", "-c", NETNS_SCRIPT, "sh"])
+        .arg(std::env::current_exe()?)
+        .args(["--exact", test_name, "--nocapture", "--test-threads=1"])
+        .env(IN_NETNS_ENV, "1")
+        .output()?;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    print!("{stdout}");
+    eprint!("{}", String::from_utf8_lossy(&out.stderr));
+    if !out.status.success() {
+        return Err(format!("{test_name} failed inside the namespace: {}", out.status).into());
+    }
+    // `--exact` with a wrong name runs nothing and still exits 0.
+    if !stdout.contains("test result: ok. 1 passed") {
+        return Err(format!("{test_name} did not run inside the namespace").into());
+    }
+    Ok(())
+}
+
+/// `unshare` flags that work here: a plain network namespace as root, else one inside a user
+/// namespace (unprivileged).
+fn unshare_flags() -> Option<&'static [&'static str]> {
+    [&["-n"][..], &["-r", "-n"][..]].into_iter().find(|flags| {
+        Command::new("unshare")
+            .args(*flags)
+            .arg("true")
+            .status()
+            .is_ok_and(|s| s.success())
+    })
+}
+
+/// Refuses to start DDS unless `lo` is the only interface of this process's namespace
+/// (`/proc/net/dev` is per namespace; `/sys/class/net` is not, without a remount).
+fn only_loopback() -> TestResult {
+    let dev = std::fs::read_to_string("/proc/net/dev")?;
+    let interfaces: Vec<&str> = dev
+        .lines()
+        .skip(2)
+        .filter_map(|line| line.split(':').next())
+        .map(str::trim)
+        .collect();
+    if interfaces != ["lo"] {
+        return Err(format!("not in a loopback-only namespace: interfaces {interfaces:?}").into());
+    }
+    Ok(())
+}
+
+/// Polls `done` until it holds or [`TIMEOUT`] passes.
+fn wait_until(what: &str, mut done: impl FnMut() -> Result<bool, ros::RosError>) -> TestResult {
+    let deadline = Instant::now() + TIMEOUT;
+    while !done()? {
+        if Instant::now() >= deadline {
+            return Err(format!("timed out after {TIMEOUT:?} waiting for {what}").into());
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Ok(())
+}
+
+/// The first message `subscriber` gets before `until`.
+fn receive<M: DdsMessage>(
+    subscriber: &Subscriber<M>,
+    until: Instant,
+) -> Result<Option<M>, ros::RosError> {
+    loop {
+        if let Some(msg) = subscriber.take()? {
+            return Ok(Some(msg));
+        }
+        if Instant::now() >= until {
+            return Ok(None);
+        }
+        std::thread::sleep(POLL);
+    }
+}
+
+/// Publishes `msg` until `subscriber` receives a message (at most [`TIMEOUT`]) and returns it.
+fn publish_until_received<M: DdsMessage + Clone>(
+    publisher: &Publisher<M>,
+    subscriber: &Subscriber<M>,
+    msg: &M,
+) -> Result<M, Box<dyn std::error::Error>> {
+    let deadline = Instant::now() + TIMEOUT;
+    while Instant::now() < deadline {
+        publisher.publish(msg.clone())?;
+        if let Some(got) = receive(subscriber, (Instant::now() + REPUBLISH).min(deadline))? {
+            return Ok(got);
+        }
+    }
+    Err(format!(
+        "nothing received on {} within {TIMEOUT:?}",
+        subscriber.topic()
+    )
+    .into())
+}
+
+/// Checks that `got` equals `sent`, field by field and byte for byte in our CDR encoding.
+fn assert_identical<M: RosMessage + PartialEq + Debug>(sent: &M, got: &M) -> TestResult {
+    assert_eq!(msg::encode(got)?, msg::encode(sent)?, "{}", M::TYPE_NAME);
+    assert!(got == sent, "{}", M::TYPE_NAME);
+    Ok(())
+}
+
+fn stamped(frame_id: &str) -> Header {
+    Header {
+        stamp: Time {
+            sec: 1_700_000_000,
+            nanosec: 123_456_789,
+        },
+        frame_id: frame_id.to_string(),
+    }
+}
+
+/// A 640x480 `rgb8` frame of seeded noise (every byte matters, no run a codec could hide).
+fn seeded_image(seed: u64) -> Image {
+    let (width, height) = (640u32, 480u32);
+    let mut data = vec![0u8; (width * height * 3) as usize];
+    ChaCha8Rng::seed_from_u64(seed).fill_bytes(&mut data);
+    Image {
+        header: stamped("camera_color_optical_frame"),
+        height,
+        width,
+        encoding: "rgb8".to_string(),
+        is_bigendian: 0,
+        step: width * 3,
+        data,
+    }
+}
+
+#[test]
+fn string_and_image_cross_between_nodes() -> TestResult {
+    in_netns("string_and_image_cross_between_nodes", || {
+        const DOMAIN: u16 = 71;
+        let mut node_a = Node::new("/dovsg_test", "talker", DOMAIN)?;
+        let mut node_b = Node::new("/dovsg_test", "listener", DOMAIN)?;
+        assert_eq!((node_a.domain_id(), node_b.domain_id()), (DOMAIN, DOMAIN));
+
+        let qos = ros::reliable_qos();
+        let string_pub = node_a.publisher::<StringMsg>("/dovsg/status", &qos)?;
+        let string_sub = node_b.subscriber::<StringMsg>("/dovsg/status", &qos)?;
+        // Reliable keep-last here: in the test a best-effort frame could be dropped.
+        let image_pub = node_a.publisher::<Image>("/camera/color/image_raw", &qos)?;
+        let image_sub = node_b.subscriber::<Image>("/camera/color/image_raw", &qos)?;
+
+        for topic in ["/dovsg/status", "/camera/color/image_raw"] {
+            wait_until(&format!("a reader on {topic}"), || {
+                Ok(node_a.discovered_subscriptions(topic)? > 0)
+            })?;
+            wait_until(&format!("a writer on {topic}"), || {
+                Ok(node_b.discovered_publishers(topic)? > 0)
+            })?;
+        }
+
+        let text = StringMsg {
+            data: "{\"task\":\"put the apple in the bowl\",\"ok\":true} ünïcödé".to_string(),
+        };
+        let got = publish_until_received(&string_pub, &string_sub, &text)?;
+        assert_identical(&text, &got)?;
+
+        let image = seeded_image(71);
+        let got = publish_until_received(&image_pub, &image_sub, &image)?;
+        assert_eq!(got.data.len(), 640 * 480 * 3);
+        assert_identical(&image, &got)?;
+        Ok(())
+    })
+}
+
+#[test]
+fn transient_local_map_reaches_a_late_joiner() -> TestResult {
+    in_netns("transient_local_map_reaches_a_late_joiner", || {
+        const DOMAIN: u16 = 72;
+        let mut rng = ChaCha8Rng::seed_from_u64(72);
+        let (width, height) = (200u32, 100u32);
+        let map = OccupancyGrid {
+            header: stamped("map"),
+            info: MapMetaData {
+                map_load_time: stamped("map").stamp,
+                resolution: 0.05,
+                width,
+                height,
+                ..MapMetaData::default()
+            },
+            data: (0..width * height)
+                .map(|_| [-1i8, 0, 100][rng.random_range(0..3)])
+                .collect(),
+        };
+        let mut node_a = Node::new("/", "map_server", DOMAIN)?;
+        let map_pub = node_a.publisher::<OccupancyGrid>("/map", &ros::transient_local_qos(1))?;
+        // Published once, before the reader exists: only durability can deliver it.
+        map_pub.publish(map.clone())?;
+
+        let mut node_b = Node::new("/", "planner", DOMAIN)?;
+        let map_sub = node_b.subscriber::<OccupancyGrid>("/map", &ros::transient_local_qos(1))?;
+        let got = receive(&map_sub, Instant::now() + TIMEOUT)?
+            .ok_or("the latched map never reached the late subscriber")?;
+        assert_identical(&map, &got)?;
+        Ok(())
+    })
+}
+
+/// The payload a ros2-client publisher puts on the wire for `m`: RustDDS's encapsulation
+/// header (representation id, zero options) and its CDR serialisation.
+fn rustdds_payload<M: DdsMessage>(m: &M) -> Result<Vec<u8>, TestCaseError> {
+    use ros2_client::dds::rustdds::CDRSerializerAdapter;
+    use ros2_client::dds::rustdds::no_key::SerializerAdapter;
+    let id = <CDRSerializerAdapter<M> as SerializerAdapter<M>>::output_encoding().to_bytes();
+    let body = <CDRSerializerAdapter<M> as SerializerAdapter<M>>::to_bytes(m)
+        .map_err(|e| TestCaseError::fail(e.to_string()))?;
+    Ok([&id[..], &[0, 0], &body[..]].concat())
+}
+
+/// RustDDS writes exactly our bytes for `m`, and reads our bytes back to `m`.
+fn same_cdr_as_rustdds<M: DdsMessage + PartialEq + Debug>(m: &M) -> Result<(), TestCaseError> {
+    use ros2_client::dds::rustdds::CDRDeserializerAdapter;
+    use ros2_client::dds::rustdds::RepresentationIdentifier;
+    use ros2_client::dds::rustdds::no_key::DeserializerAdapter;
+    let ours = msg::encode(m).map_err(|e| TestCaseError::fail(e.to_string()))?;
+    prop_assert_eq!(&rustdds_payload(m)?, &ours, "{}", M::TYPE_NAME);
+    let back: M =
+        CDRDeserializerAdapter::<M>::from_bytes(&ours[4..], RepresentationIdentifier::CDR_LE)
+            .map_err(|e| TestCaseError::fail(e.to_string()))?;
+    prop_assert_eq!(&back, m);
+    Ok(())
+}
+
+macro_rules! rustdds_cdr_tests {
+    ($($name:ident: $strategy:expr;)*) => {
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(32))]
+            $(
+                #[test]
+                fn $name(m in $strategy) { same_cdr_as_rustdds(&m)?; }
+            )*
+        }
+    };
+}
+
+rustdds_cdr_tests! {
+    rustdds_cdr_time: time();
+    rustdds_cdr_duration: duration();
+    rustdds_cdr_header: common::header();
+    rustdds_cdr_string: string_msg();
+    rustdds_cdr_color: color();
+    rustdds_cdr_point: point();
+    rustdds_cdr_vector3: vector3();
+    rustdds_cdr_quaternion: quaternion();
+    rustdds_cdr_pose: pose();
+    rustdds_cdr_pose_stamped: pose_stamped();
+    rustdds_cdr_pose_with_covariance: pose_cov();
+    rustdds_cdr_transform: transform();
+    rustdds_cdr_transform_stamped: transform_stamped();
+    rustdds_cdr_twist: twist();
+    rustdds_cdr_twist_with_covariance: twist_cov();
+    rustdds_cdr_image: image();
+    rustdds_cdr_compressed_image: compressed_image();
+    rustdds_cdr_region_of_interest: roi();
+    rustdds_cdr_camera_info: camera_info();
+    rustdds_cdr_joint_state: joint_state();
+    rustdds_cdr_tf_message: tf_message();
+    rustdds_cdr_odometry: odometry();
+    rustdds_cdr_map_meta_data: map_meta();
+    rustdds_cdr_occupancy_grid: occupancy_grid();
+    rustdds_cdr_path: path();
+    rustdds_cdr_point2d: point2d();
+    rustdds_cdr_pose2d: pose2d();
+    rustdds_cdr_bounding_box2d: bbox2d();
+    rustdds_cdr_object_hypothesis: hypothesis();
+    rustdds_cdr_object_hypothesis_with_pose: hypothesis_pose();
+    rustdds_cdr_detection2d: detection2d();
+    rustdds_cdr_detection2d_array: detection2d_array();
+    rustdds_cdr_uv_coordinate: uv();
+    rustdds_cdr_mesh_file: mesh_file();
+    rustdds_cdr_marker: marker();
+    rustdds_cdr_marker_array: marker_array();
+}
+
+#[test]
+fn rustdds_writes_our_bytes_for_a_full_frame() -> TestResult {
+    let image = seeded_image(7);
+    assert_eq!(
+        rustdds_payload(&image).map_err(|e| e.to_string())?,
+        msg::encode(&image)?
+    );
+    Ok(())
+}
