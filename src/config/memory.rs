@@ -136,7 +136,7 @@ impl Default for SceneGraphConfig {
             part_classes: vec!["handle".to_string()],
             belong_radius_m: 0.1,
             inside_min_fraction: 0.95,
-            container_classes: Vec::new(),
+            container_classes: ["cabinet", "drawer", "fridge"].map(String::from).to_vec(),
         }
     }
 }

@@ -9,7 +9,7 @@
 use crate::config::UpdateConfig;
 use crate::geometry::camera::Pinhole;
 use crate::geometry::image::{DepthImage, RgbImage};
-use crate::geometry::math::{Iso3, Point3, Real};
+use crate::geometry::math::{Iso3, Point3, Real, Vec3};
 use std::collections::{BTreeMap, BTreeSet};
 
 use super::scene_graph::VoxelKey;
@@ -102,28 +102,56 @@ pub fn judge(
     let radius =
         (cam.fx.max(cam.fy) * 0.5 * voxel_size / z).ceil() as i64 + cfg.window_margin_px as i64;
     let mut nearest = Real::INFINITY;
-    let mut any = false;
+    let (mut n_valid, mut n_pixels, mut sum_inv) = (0usize, 0usize, 0.0 as Real);
     for v in (v0 - radius).max(0)..=(v0 + radius).min(h - 1) {
         for u in (u0 - radius).max(0)..=(u0 + radius).min(w - 1) {
+            n_pixels += 1;
             // Eq. 10: the observed depth there.
             if let Some(d) = view.depth.get(u as u32, v as u32) {
                 nearest = nearest.min(d);
-                any = true;
+                sum_inv += 1.0 / d;
+                n_valid += 1;
             }
         }
     }
-    if !any {
+    if n_valid == 0 {
         return Verdict::Unseen;
     }
-    if nearest < z - cfg.delta_z_m {
+    // The observed depth the voxel is compared with. Near a depth edge, the nearest depth in
+    // the window: a silhouette voxel must not be deleted because its own pixel, off by a
+    // fraction of a pixel, sees the wall behind. On a smooth surface, the window's mean (in
+    // inverse depth, which is linear in the pixel coordinates over a plane): the surface at
+    // the voxel's own pixel with the noise averaged. The nearest depth of an
+    // oblique table top lies centimetres in front of the spot under the voxel and would
+    // shield a flat object that left it (a phone, 1.5 cm tall, moved on a cabinet top).
+    let smooth =
+        n_valid == n_pixels && locally_planar(view, u0, v0, radius, cfg.delta_z_color_m * 0.5);
+    let observed = if smooth {
+        n_valid as Real / sum_inv
+    } else {
+        nearest
+    };
+    if observed < z - cfg.delta_z_m {
         // A surface in front of the voxel hides it.
         return Verdict::Unseen;
     }
-    let behind = nearest - z;
-    if behind > cfg.delta_z_m {
+    let behind = observed - z;
+    // Over a smooth surface, also ask that the voxel lies off it by more than a voxel centre
+    // touching it can (half the diagonal): at a grazing view a few millimetres of offset
+    // along the normal become centimetres of depth, and a table top's own voxels would go.
+    let off_surface = !smooth || {
+        let normal = window_normal(view, u0, v0, radius);
+        // The window's mean is the surface at the centre pixel (not at the voxel's sub-pixel
+        // projection: at a grazing view half a pixel is centimetres of depth).
+        let on_surface = cam.back_project(u0 as Real, v0 as Real, observed);
+        normal.is_none_or(|n| {
+            (n.dot(&(on_surface - p_cam))).abs() > 0.5 * (3.0 as Real).sqrt() * voxel_size
+        })
+    };
+    if behind > cfg.delta_z_m && off_surface {
         return Verdict::Contradicted; // Eq. 12, first rule
     }
-    if behind > cfg.delta_z_color_m {
+    if behind > cfg.delta_z_color_m && off_surface {
         // Eq. 11: colour difference at the voxel's own pixel.
         if let Some(rgb) = view.rgb.get(u0 as u32, v0 as u32) {
             let diff = (0..3)
@@ -139,6 +167,45 @@ pub fn judge(
         }
     }
     Verdict::Confirmed
+}
+
+/// The unit normal of the surface seen around (u0, v0), from the pixels `r` away along u and v
+/// (all valid when the window is smooth).
+fn window_normal(view: &View<'_>, u0: i64, v0: i64, r: i64) -> Option<Vec3> {
+    let point = |u: i64, v: i64| -> Option<Point3> {
+        if u < 0 || v < 0 {
+            return None;
+        }
+        let d = view.depth.get(u as u32, v as u32)?;
+        Some(view.camera.back_project(u as Real, v as Real, d))
+    };
+    let du = point(u0 + r, v0)? - point(u0 - r, v0)?;
+    let dv = point(u0, v0 + r)? - point(u0, v0 - r)?;
+    du.cross(&dv).try_normalize(1e-12)
+}
+
+/// Whether the depth around (u0, v0) is a plane to within `tol_m`: over a plane, inverse
+/// depth is linear in the pixel coordinates, so along the four axes through the centre the
+/// centre's inverse depth is the mean of the two pixels `r` away. A depth edge inside the
+/// window breaks this along the axes that cross it.
+fn locally_planar(view: &View<'_>, u0: i64, v0: i64, r: i64, tol_m: Real) -> bool {
+    let at = |du: i64, dv: i64| -> Option<Real> {
+        let (u, v) = (u0 + du, v0 + dv);
+        if u < 0 || v < 0 {
+            return None;
+        }
+        view.depth.get(u as u32, v as u32)
+    };
+    let Some(c) = at(0, 0) else {
+        return false;
+    };
+    [(1, 0), (0, 1), (1, 1), (1, -1)].iter().all(|&(a, b)| {
+        match (at(a * r, b * r), at(-a * r, -b * r)) {
+            // The inverse-depth residual, back in metres at the centre's depth.
+            (Some(p), Some(q)) => ((1.0 / c - 0.5 * (1.0 / p + 1.0 / q)) * c * c).abs() <= tol_m,
+            _ => false,
+        }
+    })
 }
 
 /// Judges every voxel in every view. A voxel is obsolete when more views contradict it than
@@ -183,7 +250,7 @@ pub fn find_obsolete(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::math::{UnitQuat, Vec3};
+    use crate::geometry::math::UnitQuat;
 
     const S: Real = 0.01;
 
@@ -362,6 +429,82 @@ mod tests {
         let report = find_obsolete(front.clone(), &[view], S, &cfg);
         assert_eq!(report.obsolete_voxels(), 0);
         assert_eq!(report.visible.get(&3), Some(&front.len()));
+    }
+
+    /// A table top 0.2 m below the camera, seen at about 7 degrees at 1.5 m: a phone that lay
+    /// on it (voxels 1 and 2 cm above the top) has gone, the top's own voxels (0 to 0.5 cm
+    /// off the plane, as rounding to voxel centres leaves them) are still there. The nearest
+    /// depth of the window lies 9 cm in front of the spot under the phone and used to shield
+    /// it; the top's voxels lie 4 cm in front of the surface along the ray and must stay.
+    #[test]
+    fn flat_object_leaving_an_oblique_surface_is_obsolete_and_the_surface_stays() {
+        let cam = camera();
+        let mut rgb = RgbImage::new(cam.width, cam.height);
+        rgb.data.fill(200); // the table top is light; the phone was dark
+        let cfg = UpdateConfig::default();
+        let mut depth = DepthImage::new(cam.width, cam.height);
+        for v in 0..cam.height {
+            for u in 0..cam.width {
+                let dy = (v as Real - cam.cy) / cam.fy;
+                // Optical y is map -z: the plane z = -0.2 is met at depth 0.2 / dy.
+                depth.data[(v * cam.width + u) as usize] = if dy > 0.05 { 0.2 / dy } else { 3.0 };
+            }
+        }
+        let view = View {
+            camera: &cam,
+            map_from_camera: map_from_camera(),
+            depth: &depth,
+            rgb: &rgb,
+        };
+        let layer = |object: u32, z_key: i32, colour: Real| {
+            let mut v = Vec::new();
+            for x in 145..155 {
+                for y in -3..3 {
+                    v.push(StoredVoxel {
+                        object,
+                        key: [x, y, z_key],
+                        color: [colour; 3],
+                    });
+                }
+            }
+            v
+        };
+        let mut phone = layer(1, -19, 0.1);
+        phone.extend(layer(1, -18, 0.1));
+        let report = find_obsolete(phone.clone(), std::slice::from_ref(&view), S, &cfg);
+        assert_eq!(report.visible.get(&1), Some(&phone.len()));
+        let gone = report.obsolete.get(&1).cloned().unwrap_or_default();
+        let kept: Vec<_> = phone
+            .iter()
+            .filter(|v| !gone.contains(&v.key))
+            .map(|v| v.key)
+            .collect();
+        assert_eq!(
+            report.obsolete_voxels(),
+            phone.len(),
+            "the phone has gone: {kept:?}"
+        );
+        // The top's own voxels, centres on the plane (key -20)...
+        let top = layer(2, -20, 200.0 / 255.0);
+        let report = find_obsolete(top.clone(), std::slice::from_ref(&view), S, &cfg);
+        assert_eq!(report.obsolete_voxels(), 0, "the table top stays");
+        let mut lower = depth.clone();
+        for d in &mut lower.data {
+            if *d < 3.0 {
+                // The same plane 0.5 cm lower: now the top's voxels sit 0.5 cm above it.
+                *d *= 0.205 / 0.2;
+            }
+        }
+        let view = View {
+            depth: &lower,
+            ..view
+        };
+        let report = find_obsolete(top, &[view], S, &cfg);
+        assert_eq!(
+            report.obsolete_voxels(),
+            0,
+            "half a voxel above the surface stays"
+        );
     }
 
     #[test]
