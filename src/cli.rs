@@ -176,6 +176,10 @@ pub struct SynthArgs {
     /// Chunk compression of the bags: zstd, lz4 or none.
     #[arg(long, default_value = "zstd")]
     pub compression: String,
+    /// Also save scan frame N as PNG (colour, false-colour and 16-bit depth, mask) into
+    /// `OUT/png/` (repeatable).
+    #[arg(long = "png", value_name = "N")]
+    pub png: Vec<usize>,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,

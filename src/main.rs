@@ -286,6 +286,7 @@ fn synth(args: &SynthArgs, config: &Config) -> Result<(), Failure> {
         noise,
         compression,
         quiet: args.quiet,
+        png_frames: args.png.clone(),
     };
     let report = dovsg::executive::synth::synth(config, &opts)
         .map_err(|e| exec_failure(e, format!("synth into {}", args.out.display())))?;

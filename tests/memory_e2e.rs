@@ -29,6 +29,7 @@ fn homes() -> &'static (tempfile::TempDir, PathBuf, PathBuf) {
                     noise: NoiseSelection::none(),
                     compression: Compression::Lz4,
                     quiet: true,
+                    png_frames: Vec::new(),
                 },
             )
             .expect("synth");

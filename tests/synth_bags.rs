@@ -118,3 +118,44 @@ fn synth_is_deterministic_complete_and_readable_by_others() -> Result<(), Box<dy
     );
     Ok(())
 }
+
+/// `--png N` saves scan frame N as colour, depth and mask PNGs (to look at a home); a frame
+/// the scan does not have is a usage error (exit 2) naming the option.
+#[test]
+fn synth_saves_chosen_frames_as_png() -> Result<(), Box<dyn std::error::Error>> {
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("home");
+    let run = |frame: &str| {
+        Command::new(env!("CARGO_BIN_EXE_dovsg"))
+            .args(["--log", "warn", "synth", "--seed", "7", "--frames", "12"])
+            .args(["--quiet", "--png", frame, "--out"])
+            .arg(&out)
+            .output()
+    };
+    let ok = run("3")?;
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let report: Value = serde_json::from_slice(&ok.stdout)?;
+    let listed = report["png"].as_array().ok_or("png list")?;
+    assert_eq!(listed.len(), 4, "{listed:?}");
+    for (name, colour) in [
+        ("rgb", png::ColorType::Rgb),
+        ("depth", png::ColorType::Rgb),
+        ("depth_mm", png::ColorType::Grayscale),
+        ("mask", png::ColorType::Rgb),
+    ] {
+        let path = out.join(format!("png/scan-0003_{name}.png"));
+        let reader =
+            png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&path)?)).read_info()?;
+        let info = reader.info();
+        assert_eq!((info.width, info.height), (640, 480), "{name}");
+        assert_eq!(info.color_type, colour, "{name}");
+    }
+    let bad = run("12")?;
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--png 12"));
+    Ok(())
+}

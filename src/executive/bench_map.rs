@@ -83,6 +83,7 @@ pub fn bench_map(config: &Config, opts: &BenchMapOptions) -> Result<BenchMapRepo
             noise: opts.noise,
             compression: Compression::Zstd,
             quiet: true,
+            png_frames: Vec::new(),
         },
     )?;
     let scene = crate::sim::scene::Scene::from_json(

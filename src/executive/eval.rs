@@ -183,6 +183,7 @@ pub fn evaluate_seed(
             noise: opts.noise,
             compression: Compression::Lz4,
             quiet: opts.quiet,
+            png_frames: Vec::new(),
         },
     )?;
     let cfg = super::synth::sim_config(config, opts.frames);

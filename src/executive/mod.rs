@@ -37,6 +37,8 @@ pub enum ExecError {
     Update(#[from] crate::memory::update::UpdateError),
     #[error("{bag}: nothing to build: {reason}")]
     NothingToBuild { bag: PathBuf, reason: String },
+    #[error("{option}: {reason}")]
+    BadOption { option: String, reason: String },
     #[error("text model unavailable: {reason}")]
     ModelUnavailable { reason: String },
     #[error("cannot write {path}: {source}")]
@@ -51,7 +53,9 @@ impl ExecError {
     /// the CLI reports with exit code 2.
     pub fn is_bad_input(&self) -> bool {
         match self {
-            ExecError::Bag(_) | ExecError::NothingToBuild { .. } => true,
+            ExecError::Bag(_) | ExecError::NothingToBuild { .. } | ExecError::BadOption { .. } => {
+                true
+            }
             ExecError::Store(e) => {
                 !matches!(e, StoreError::Sqlite { .. } | StoreError::Folder { .. })
             }

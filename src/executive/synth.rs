@@ -37,6 +37,8 @@ pub struct SynthOptions {
     pub noise: NoiseSelection,
     pub compression: Compression,
     pub quiet: bool,
+    /// Scan frames to also save as PNG (colour, depth, mask) into `out/png/`, to look at.
+    pub png_frames: Vec<usize>,
 }
 
 /// What was written.
@@ -47,6 +49,8 @@ pub struct SynthReport {
     pub scan_frames: usize,
     pub objects: usize,
     pub levels: Vec<(String, usize)>,
+    /// PNG files written (`--png`).
+    pub png: Vec<String>,
 }
 
 /// Errors of the synthesis sink: the renderer's or the bag writer's.
@@ -214,10 +218,33 @@ pub fn synth(config: &Config, opts: &SynthOptions) -> Result<SynthReport, ExecEr
     let label = |s: &'static str| if opts.quiet { None } else { Some(s) };
     let mut bag =
         FrameBagWriter::create(&opts.out.join("scan.mcap"), config, &plan, opts.compression)?;
+    if let Some(&bad) = opts.png_frames.iter().find(|&&i| i >= plan.scan.len()) {
+        return Err(ExecError::BadOption {
+            option: format!("--png {bad}"),
+            reason: format!(
+                "the scan has {} frames (0..={})",
+                plan.scan.len(),
+                plan.scan.len().saturating_sub(1)
+            ),
+        });
+    }
+    let png_dir = opts.out.join("png");
+    let mut png = Vec::new();
+    let mut index = 0usize;
     FrameSource::new(&plan.scene, &cfg, opts.noise, opts.seed, 0)?.render_all(
         &plan.scan,
         label("scan"),
-        |f| -> Result<(), SynthError> { Ok(bag.write(&f)?) },
+        |f| -> Result<(), SynthError> {
+            let i = index;
+            index += 1;
+            if opts.png_frames.contains(&i) {
+                let stem = format!("scan-{i:04}");
+                for p in crate::sim::png_out::save_frame(&png_dir, &stem, &f)? {
+                    png.push(p.display().to_string());
+                }
+            }
+            Ok(bag.write(&f)?)
+        },
     )?;
     bag.finish()?;
     let mut levels = Vec::new();
@@ -242,5 +269,6 @@ pub fn synth(config: &Config, opts: &SynthOptions) -> Result<SynthReport, ExecEr
         scan_frames: plan.scan.len(),
         objects: plan.scene.objects.len(),
         levels,
+        png,
     })
 }
