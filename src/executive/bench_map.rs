@@ -46,20 +46,14 @@ pub struct BenchMapReport {
     pub voxels: usize,
     pub store_bytes: u64,
     pub keyframes_bytes: u64,
-    /// Resident memory added by loading the memory from its store into RAM.
-    pub map_ram_bytes: Option<u64>,
+    /// Heap bytes of the loaded map, counted from its containers (`ObjectMap::heap_bytes`).
+    pub map_ram_bytes: u64,
     pub peak_process_bytes: Option<u64>,
     pub update_views: usize,
     /// The local update itself (obsolete voxels, re-integration, sub-graph), no inference.
     pub update_seconds: f64,
     /// rebuild_geometric_seconds / update_seconds.
     pub speedup_vs_rebuild: f64,
-}
-
-fn rss_bytes() -> Option<u64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
-    Some(line.split_whitespace().nth(1)?.parse::<u64>().ok()? * 1024)
 }
 
 /// Runs the measurement.
@@ -115,11 +109,9 @@ pub fn bench_map(config: &Config, opts: &BenchMapOptions) -> Result<BenchMapRepo
     };
     let geometric_seconds = stage("mapping");
     let rebuild = geometric_seconds + stage("finish map") + stage("scene graph");
-    let before = rss_bytes();
     let store = Store::open(&memory)?;
     let loaded = store.load(None)?;
-    let after = rss_bytes();
-    let map_ram_bytes = before.zip(after).map(|(b, a)| a.saturating_sub(b));
+    let map_ram_bytes = loaded.0.heap_bytes() as u64;
     drop(loaded);
     drop(store);
     let update = update_memory(

@@ -28,6 +28,32 @@ pub struct FilterCounts {
 }
 
 impl ObjectMap {
+    /// Heap bytes the map holds, counted from its containers: per voxel the B-tree leaf slot
+    /// (key + value) at the tree's worst steady fill of half its 11 slots, plus node headers;
+    /// features, classes and votes by length. The resident-set delta of loading a map is no
+    /// measure (the allocator reuses freed pages), and this is the figure a robot's budget
+    /// needs: what the map costs while it lives.
+    pub fn heap_bytes(&self) -> usize {
+        use std::mem::size_of;
+        // A B-tree leaf: 11 keys, 11 values, parent pointer, index and length; half full.
+        let per_entry = |kv: usize| (11 * kv + 16).div_ceil(6);
+        let voxel = per_entry(size_of::<VoxelKey>() + size_of::<super::object::Voxel>());
+        let object_slot = per_entry(size_of::<u32>() + size_of::<MapObject>());
+        self.objects
+            .values()
+            .map(|o| {
+                object_slot
+                    + o.voxels.len() * voxel
+                    + 4 * (o.image_feature.capacity() + o.text_feature.capacity())
+                    + o.class.capacity()
+                    + o.class_votes
+                        .keys()
+                        .map(|k| k.capacity() + per_entry(size_of::<(String, u32)>()))
+                        .sum::<usize>()
+            })
+            .sum()
+    }
+
     /// An empty map.
     pub fn new(voxel_size: Real) -> Self {
         Self {
@@ -276,6 +302,20 @@ mod tests {
             }
         );
         assert_eq!(m.objects.len(), 1);
+    }
+
+    #[test]
+    fn heap_bytes_grow_with_voxels_within_btree_bounds() {
+        let mut m = ObjectMap::new(0.01);
+        let empty = m.heap_bytes();
+        assert_eq!(empty, 0);
+        let keys: Vec<VoxelKey> = (0..10_000).map(|x| [x, 0, 0]).collect();
+        m.insert_new(obj("table", &keys, 3, 4, 0.9));
+        let b = m.heap_bytes();
+        let kv =
+            std::mem::size_of::<VoxelKey>() + std::mem::size_of::<super::super::object::Voxel>();
+        // At least the payload, at most twice it plus the per-node headers.
+        assert!(b >= 10_000 * kv && b <= 10_000 * (2 * kv + 8), "{b}");
     }
 
     #[test]
