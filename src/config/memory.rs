@@ -31,10 +31,6 @@ pub struct AssociationConfig {
     /// 0.65 keeps near-synonyms together (MiniLM: mug·cup 0.71) and separates the rest
     /// (cabinet·drawer 0.59, shelf·table 0.47); exact class-name features give 1 or 0.
     pub min_text_cosine: f32,
-    /// ...unless at least this share of the detection's (or the smaller object's) voxels are
-    /// voxels of the object: the same surface under another label (class confusion). Above 1
-    /// turns the exception off.
-    pub same_surface_fraction: f32,
     /// Objects with fewer voxels are dropped at the end of a build.
     pub min_voxels: u32,
     /// Objects with fewer fused detections are dropped at the end of a scan.
@@ -53,7 +49,6 @@ impl Default for AssociationConfig {
             merge_every_keyframes: 20,
             denoise_every_keyframes: 20,
             min_text_cosine: 0.65,
-            same_surface_fraction: 0.5,
             min_voxels: 10,
             min_detections: 3,
         }
@@ -80,12 +75,6 @@ impl AssociationConfig {
             self.min_text_cosine,
             -1.0,
             1.0,
-        )?;
-        in_range(
-            "association.same_surface_fraction",
-            self.same_surface_fraction,
-            0.0,
-            2.0,
         )?;
         positive("association.delta_nn_m", self.delta_nn_m)?;
         in_range(

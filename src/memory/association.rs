@@ -111,9 +111,7 @@ pub fn associate(
                 let Some(obj_box) = object_boxes.get(id) else {
                     continue;
                 };
-                if !boxes_overlap(det_box, obj_box, margin)
-                    || !(same_kind_of_thing(det, obj, cfg) || same_surface(det, obj, cfg))
-                {
+                if !boxes_overlap(det_box, obj_box, margin) || !same_kind_of_thing(det, obj, cfg) {
                     continue;
                 }
                 let sim = similarity(det, obj, &offsets, cfg);
@@ -148,22 +146,6 @@ fn same_kind_of_thing(a: &MapObject, b: &MapObject, cfg: &AssociationConfig) -> 
         || 2.0 * normalized_cosine(ta, tb) - 1.0 >= cfg.min_text_cosine
 }
 
-/// The exception to the text gate: a detection (or a smaller object) most of whose voxels
-/// *are* voxels of the object sees the same surface, whatever its label says; a detector
-/// that calls a table "cabinet" now and then must not grow a second object inside the table.
-/// A pen on a table lies next to the table's voxels (within δ_nn), not in them.
-fn same_surface(part: &MapObject, whole: &MapObject, cfg: &AssociationConfig) -> bool {
-    if cfg.same_surface_fraction > 1.0 || part.voxels.is_empty() {
-        return false;
-    }
-    let shared = part
-        .voxels
-        .keys()
-        .filter(|k| whole.voxels.contains_key(*k))
-        .count();
-    shared as Real >= cfg.same_surface_fraction * part.voxels.len() as Real
-}
-
 /// Pairs of objects that the merge pass should fuse: their similarity (geometric part taken
 /// over the smaller object, so a fragment inside a larger object counts fully) exceeds
 /// `merge_similarity`, best pairs first. Each object appears in at most one pair per pass, and
@@ -192,14 +174,7 @@ pub fn merge_candidates(
                 continue;
             }
             let (oa, ob) = (&objects[a], &objects[b]);
-            let (small_first, large_first) = if oa.voxels.len() <= ob.voxels.len() {
-                (oa, ob)
-            } else {
-                (ob, oa)
-            };
-            if !compatible(oa, ob, part_classes)
-                || !(same_kind_of_thing(oa, ob, cfg) || same_surface(small_first, large_first, cfg))
-            {
+            if !compatible(oa, ob, part_classes) || !same_kind_of_thing(oa, ob, cfg) {
                 continue;
             }
             let (small, large) = if oa.voxels.len() <= ob.voxels.len() {
@@ -376,37 +351,5 @@ mod tests {
             .map(|(_, s)| s)
             .expect("Eq. 6 alone joins the pen to the table");
         assert_eq!(s.geometric, 1.0);
-    }
-
-    /// A detection labelled "cabinet" whose voxels are the table's own (label confusion)
-    /// joins the table; the pen lying on it (next to its voxels, not in them) does not.
-    #[test]
-    fn same_surface_overrides_the_text_gate_for_confused_labels() {
-        let cfg = AssociationConfig::default();
-        let top: Vec<VoxelKey> = (0..20)
-            .flat_map(|x| (0..20).map(move |y| [x, y, 0]))
-            .collect();
-        let mut table = obj(top.clone(), vec![1.0, 0.0]);
-        table.text_feature = vec![1.0, 0.0, 0.0];
-        let objects = BTreeMap::from([(1, table)]);
-        let boxes: BTreeMap<u32, KeyBox> = objects
-            .iter()
-            .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
-            .collect();
-        let mut confused = obj(top[..150].to_vec(), vec![1.0, 0.0]);
-        confused.text_feature = vec![0.0, 0.0, 1.0]; // "cabinet"
-        let mut pen = obj((5..15).map(|x| [x, 10, 1]), vec![1.0, 0.0]);
-        pen.text_feature = vec![0.0, 1.0, 0.0];
-        let dets = vec![confused, pen];
-        let det_boxes: Vec<Option<KeyBox>> = dets.iter().map(|d| d.key_bounds()).collect();
-        let out = associate(&dets, &det_boxes, &objects, &boxes, 0.01, &cfg, &[]);
-        assert_eq!(out[0].map(|(id, _)| id), Some(1), "same voxels: the table");
-        assert_eq!(out[1], None, "the pen starts its own object");
-        let off = AssociationConfig {
-            same_surface_fraction: 1.5,
-            ..cfg
-        };
-        let out = associate(&dets, &det_boxes, &objects, &boxes, 0.01, &off, &[]);
-        assert_eq!(out[0], None, "without the exception the text gate holds");
     }
 }

@@ -124,8 +124,8 @@ pub fn judge(
     // the voxel's own pixel with the noise averaged. The nearest depth of an
     // oblique table top lies centimetres in front of the spot under the voxel and would
     // shield a flat object that left it (a phone, 1.5 cm tall, moved on a cabinet top).
-    // Planarity is judged to δ'_z: D455 noise at 1.5 m (sigma 2.7 mm) must not break it.
-    let smooth = n_valid == n_pixels && locally_planar(view, u0, v0, radius, cfg.delta_z_color_m);
+    let smooth =
+        n_valid == n_pixels && locally_planar(view, u0, v0, radius, cfg.delta_z_color_m * 0.5);
     let observed = if smooth {
         n_valid as Real / sum_inv
     } else {
