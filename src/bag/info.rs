@@ -57,6 +57,15 @@ impl BagInfo {
     pub fn duration_ns(&self) -> u64 {
         self.end_ns.saturating_sub(self.start_ns)
     }
+
+    /// Messages on `topic` (0 when the bag does not have it).
+    pub fn topic_count(&self, topic: &str) -> u64 {
+        self.topics
+            .iter()
+            .find(|t| t.topic == topic)
+            .map(|t| t.count)
+            .unwrap_or(0)
+    }
 }
 
 fn seconds(ns: u64) -> String {

@@ -212,13 +212,7 @@ pub fn estimate_floor(
 pub fn build_map(config: &Config, opts: &BuildOptions) -> Result<BuildReport, ExecError> {
     let mut times = StageTimes::default();
     let reader = times.time("open bag", || BagReader::open(&opts.bag))?;
-    let color_count = reader
-        .info()
-        .topics
-        .iter()
-        .find(|t| t.topic == config.topics.color)
-        .map(|t| t.count)
-        .unwrap_or(0);
+    let color_count = reader.info().topic_count(&config.topics.color);
     let models = times.time("load models", || Models::load(config, opts.offline))?;
     let floor = times.time("floor alignment", || estimate_floor(&reader, config))?;
     let map_from_world = floor

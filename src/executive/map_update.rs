@@ -64,13 +64,7 @@ pub fn update_memory(config: &Config, opts: &UpdateOptions) -> Result<UpdateSumm
     let (map, graph) = times.time("load memory", || store.load(Some(from_version)))?;
     let reader = BagReader::open(&opts.bag)?;
     let models = times.time("load models", || Models::load(config, opts.offline))?;
-    let count = reader
-        .info()
-        .topics
-        .iter()
-        .find(|t| t.topic == config.topics.color)
-        .map(|t| t.count)
-        .unwrap_or(0);
+    let count = reader.info().topic_count(&config.topics.color);
     let bar = progress_bar(count, "observing", opts.quiet);
     let (mut labels, mut filters) = (LabelCounts::default(), FilterTotals::default());
     let mut posed = Vec::new();

@@ -136,6 +136,9 @@ pub fn judge(
         return Verdict::Unseen;
     }
     let behind = observed - z;
+    if behind <= cfg.delta_z_m.min(cfg.delta_z_color_m) {
+        return Verdict::Confirmed; // neither rule of Eq. 12 can fire: skip the normal below
+    }
     // Over a smooth surface, also ask that the voxel lies off it by more than a voxel centre
     // touching it can (half the diagonal): at a grazing view a few millimetres of offset
     // along the normal become centimetres of depth, and a table top's own voxels would go.

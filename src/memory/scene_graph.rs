@@ -347,6 +347,39 @@ fn inside_edge(
     })
 }
 
+/// The non-part objects that start lower than `obj` and overlap it in xy: its candidate
+/// supports (a support is strictly lower than what it carries).
+fn lower_neighbours<'a, 'p>(
+    obj: &'a Prepared<'p>,
+    all: &'a [Prepared<'p>],
+) -> impl Iterator<Item = &'a Prepared<'p>> + 'a {
+    all.iter().filter(move |b| {
+        !b.is_part
+            && b.id != obj.id
+            && b.min_z < obj.min_z
+            && b.aabb_min.x <= obj.aabb_max.x
+            && b.aabb_max.x >= obj.aabb_min.x
+            && b.aabb_min.y <= obj.aabb_max.y
+            && b.aabb_max.y >= obj.aabb_min.y
+    })
+}
+
+/// Footprint cells of `obj` with some other object's voxels below its lowest point (for the
+/// floor fallback; computed only when no support was found).
+fn covered_below(obj: &Prepared<'_>, all: &[Prepared<'_>], s: Real) -> usize {
+    let mut cells: BTreeSet<[i32; 2]> = BTreeSet::new();
+    for b in lower_neighbours(obj, all) {
+        cells.extend(
+            b.keys
+                .iter()
+                .filter(|k| (k[2] as Real - 0.5) * s < obj.min_z)
+                .map(|k| [k[0], k[1]])
+                .filter(|c| obj.footprint.cells.binary_search(c).is_ok()),
+        );
+    }
+    cells.len()
+}
+
 /// The floor fallback of `on_edge` applies while other objects lie under less than this share
 /// of the object's footprint (a table leg under a chair's seat is not a support).
 const UNSUPPORTED_MAX_COVERED: Real = 0.1;
@@ -370,27 +403,7 @@ fn on_edge(
         });
     }
     let mut best: Option<(Real, Real, u32)> = None; // (surface height, overlap, id)
-    // Footprint cells with some object's voxels below the object (for the floor fallback).
-    let mut covered_below: BTreeSet<[i32; 2]> = BTreeSet::new();
-    for b in all.iter().filter(|b| !b.is_part && b.id != obj.id) {
-        // A support is strictly lower than what it carries.
-        if b.min_z >= obj.min_z
-            || b.aabb_min.x > obj.aabb_max.x
-            || b.aabb_max.x < obj.aabb_min.x
-            || b.aabb_min.y > obj.aabb_max.y
-            || b.aabb_max.y < obj.aabb_min.y
-        {
-            continue;
-        }
-        if cfg.unsupported_on_floor {
-            covered_below.extend(
-                b.keys
-                    .iter()
-                    .filter(|k| (k[2] as Real - 0.5) * s < obj.min_z)
-                    .map(|k| [k[0], k[1]])
-                    .filter(|c| obj.footprint.cells.binary_search(c).is_ok()),
-            );
-        }
+    for b in lower_neighbours(obj, all) {
         let Some(surfaces) = supports.get(&b.id) else {
             continue;
         };
@@ -415,7 +428,7 @@ fn on_edge(
         // of its back, not its legs). Something under much of it (a box overhanging a table
         // edge) is a support we cannot decide on: no edge. Lower confidence: contact unseen.
         None if cfg.unsupported_on_floor
-            && (covered_below.len() as Real)
+            && (covered_below(obj, all, s) as Real)
                 < UNSUPPORTED_MAX_COVERED * obj.footprint.area_cells() as Real =>
         {
             Some(Edge {
