@@ -224,6 +224,28 @@ pub struct UpdateConfig {
     /// the demo's home: a cabinet whose door opened lost 20-30 % (it changed, it did not
     /// move), a plate moved 8 cm on its table 40-50 % (its flat surface overlaps itself).
     pub report_moved_vanished_share: f32,
+    /// Parts follow their parent (a handle on an opened door): the parent must have lost at
+    /// least this many voxels for its front's motion to be estimated.
+    pub part_follow_min_front_voxels: u32,
+    /// A moved front voxel counts as landing on newly seen surface within this, metres.
+    pub part_follow_tolerance_m: f32,
+    /// Share of the lost front the best door turn or drawer slide must land on newly seen
+    /// surface to be believed.
+    pub part_follow_min_support: f32,
+    /// Largest door turn searched, degrees.
+    pub part_follow_max_angle_deg: f32,
+    /// Longest drawer slide searched, metres.
+    pub part_follow_max_travel_m: f32,
+    /// A part rides on the front when one of its voxels lies this close to the front's lost
+    /// voxels, metres.
+    pub part_ride_distance_m: f32,
+    /// A new detection of the part's class this close to where the carried part lands (centroid
+    /// distance, metres) is the part itself, re-observed: it takes the part's id.
+    pub part_follow_match_m: f32,
+    /// A stored voxel that this many new views see unoccluded, with detections in each but no
+    /// mask of its object's class over it, is absent (a flat object that left a table: Eq. 12
+    /// cannot see through a phone's thickness). 0 turns the rule off.
+    pub absence_min_views: u32,
 }
 
 impl Default for UpdateConfig {
@@ -240,6 +262,14 @@ impl Default for UpdateConfig {
             reidentify_similarity: 0.9,
             report_moved_shift_m: 0.05,
             report_moved_vanished_share: 0.35,
+            part_follow_min_front_voxels: 50,
+            part_follow_tolerance_m: 0.02,
+            part_follow_min_support: 0.6,
+            part_follow_max_angle_deg: 120.0,
+            part_follow_max_travel_m: 0.6,
+            part_ride_distance_m: 0.05,
+            part_follow_match_m: 0.1,
+            absence_min_views: 2,
         }
     }
 }
@@ -298,6 +328,40 @@ impl UpdateConfig {
             self.report_moved_vanished_share,
             0.0,
             1.0,
+        )?;
+        in_range(
+            "update.part_follow_min_front_voxels",
+            self.part_follow_min_front_voxels,
+            1.0,
+            1e6,
+        )?;
+        positive(
+            "update.part_follow_tolerance_m",
+            self.part_follow_tolerance_m,
+        )?;
+        in_range(
+            "update.part_follow_min_support",
+            self.part_follow_min_support,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "update.part_follow_max_angle_deg",
+            self.part_follow_max_angle_deg,
+            5.0,
+            180.0,
+        )?;
+        positive(
+            "update.part_follow_max_travel_m",
+            self.part_follow_max_travel_m,
+        )?;
+        positive("update.part_ride_distance_m", self.part_ride_distance_m)?;
+        positive("update.part_follow_match_m", self.part_follow_match_m)?;
+        in_range(
+            "update.absence_min_views",
+            self.absence_min_views,
+            0.0,
+            1000.0,
         )?;
         Ok(())
     }

@@ -241,6 +241,12 @@ pub fn evaluate_seed(
         .filter_map(|l| ChangeLevel::ALL.iter().position(|x| x == l))
         .max();
     let mut levels = Vec::new();
+    let mut known: BTreeSet<u32> = scene
+        .objects
+        .iter()
+        .filter(|o| o.visible)
+        .map(|o| o.id)
+        .collect();
     for lv in plan.levels.iter().take(last.map_or(0, |i| i + 1)) {
         let name = lv.level.name();
         let ids_before = memory_object_ids(&memory)?;
@@ -267,16 +273,32 @@ pub fn evaluate_seed(
             Err(JobError::Update(e)) => (Some(e.to_string()), 0, 0, 0),
             Err(e) => return Err(e),
         };
+        // A memory keeps what it has once been shown: an object the scan loop saw stays
+        // expected after a change hides it from that loop (a handle on a door that swung
+        // open), until it is really gone from the home.
+        let mut level_scene = lv.scene.clone();
+        for o in &mut level_scene.objects {
+            if known.contains(&o.id) && !o.hidden {
+                o.visible = true;
+            }
+        }
+        known.extend(
+            level_scene
+                .objects
+                .iter()
+                .filter(|o| o.visible)
+                .map(|o| o.id),
+        );
         if !opts.levels.contains(&lv.level) {
             continue;
         }
         let mut poses = scan_poses.clone();
         let level_views: Vec<_> = lv.views.iter().map(|v| v.map_from_camera_link).collect();
         poses.extend(level_views.iter().copied());
-        let mut observed = observed_centroids(&lv.scene, &cfg, &poses)?;
+        let mut observed = observed_centroids(&level_scene, &cfg, &poses)?;
         // A moved, added or revealed object is known only from the views taken after the
         // change (its old voxels must be gone): a perfect map holds the surface those views see.
-        let after_change = observed_centroids(&lv.scene, &cfg, &level_views)?;
+        let after_change = observed_centroids(&level_scene, &cfg, &level_views)?;
         for c in &lv.changes {
             if c.what != ChangeWhat::Opened
                 && let Some(at) = after_change.get(&c.object_id)
@@ -285,7 +307,7 @@ pub fn evaluate_seed(
             }
         }
         let truth = Truth {
-            scene: &lv.scene,
+            scene: &level_scene,
             observed,
         };
         let (doc, matching, scores) = score_memory(&memory, &truth)?;

@@ -22,9 +22,14 @@ pub const MATCH_DISTANCE_M: Real = 0.15;
 const OBSERVED_FACTOR: u32 = 2;
 /// Voxel edge of the ideal observed surface, metres (the map's default).
 const OBSERVED_VOXEL_M: Real = 0.01;
+/// Fewer observed voxels than this (a 4 x 5 cm patch) are a sliver no detector reports: a
+/// perfect map knows such an object only from before (a handle carried by its opened door),
+/// and its reference is the volumetric centroid ([`Truth::centroid`]'s fallback).
+const MIN_OBSERVED_VOXELS: usize = 20;
 
 /// The centroid of the surface of each object that the camera poses `map_from_camera_link`
-/// can see, voxelised at 1 cm: the centroid a perfect voxel map would have. The volumetric
+/// can see, voxelised at 1 cm: the centroid a perfect voxel map would have (objects seen as
+/// less than [`MIN_OBSERVED_VOXELS`] are left out). The volumetric
 /// centroid of a cabinet lies inside it, where no camera sees anything; comparing a mapped
 /// centroid with it would fault the map for the laws of optics.
 pub fn observed_centroids(
@@ -63,6 +68,7 @@ pub fn observed_centroids(
     }
     Ok(voxels
         .into_iter()
+        .filter(|(_, keys)| keys.len() >= MIN_OBSERVED_VOXELS)
         .map(|(id, keys)| {
             let n = keys.len() as f64;
             let mut sum = [0.0f64; 3];

@@ -2,6 +2,8 @@
 //! over them. Pure algorithms: no file I/O (the memory folder's SQLite store and keyframes are
 //! the `store` adapter).
 
+pub mod absence;
+pub mod articulation;
 pub mod association;
 pub mod floor;
 pub mod footprint;

@@ -6,13 +6,16 @@
 //! Everything enters through [`update_map`] with frames whose poses are already known (tf in
 //! a bag today; relocalisation goes in front of this one function later).
 
+use super::absence::find_absent;
+use super::articulation::{carry, estimate_front_motion, outward_after, rides_on, shifted};
 use super::map::ObjectMap;
 use super::mapping::{KeyframeInput, MapBuilder, MappingError, MappingStats};
-use super::object::{MapObject, normalized_cosine};
-use super::obsolete::{StoredVoxel, View, find_obsolete};
-use super::scene_graph::SceneGraph;
+use super::object::{MapObject, key_centre, normalized_cosine};
+use super::obsolete::{ObsoleteReport, StoredVoxel, View, find_obsolete};
+use super::scene_graph::{Relation, SceneGraph};
 use crate::config::Config;
-use crate::geometry::math::Real;
+use crate::geometry::math::{Point3, Real};
+use crate::geometry::voxel::{VoxelKey, VoxelSet, add_voxel};
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -53,6 +56,8 @@ pub struct UpdateReport {
     pub trimmed: Vec<u32>,
     /// New objects that took back the id of a removed object (moved objects).
     pub reidentified: Vec<u32>,
+    /// Parts carried by their parent's opened front (or re-observed where it carried them).
+    pub followed: Vec<u32>,
     /// Objects that did not exist before.
     pub added: Vec<u32>,
     /// Objects whose edges were recomputed.
@@ -97,6 +102,11 @@ pub fn update_map(
         })
     });
     let obsolete = find_obsolete(voxels, &views, s, ucfg);
+    for (id, seen) in &obsolete.visible {
+        let gone = obsolete.obsolete.get(id).map_or(0, BTreeSet::len);
+        let total = obsolete.total.get(id).copied().unwrap_or(0);
+        tracing::debug!(id, seen, gone, total, "seen by the new views");
+    }
     report.visible_voxels = obsolete.visible_voxels();
     report.obsolete_voxels = obsolete.obsolete_voxels();
     report.contradicted_fraction = obsolete.contradicted_fraction();
@@ -117,6 +127,14 @@ pub fn update_map(
             percent: 100.0 * report.contradicted_fraction,
             limit: 100.0 * ucfg.max_contradicted_fraction,
         })?;
+    }
+    // Flat objects that left: seen in plain view, detected by none of the views.
+    let detections: Vec<&[crate::perception::Detection]> =
+        frames.iter().map(|f| f.detections).collect();
+    let mut obsolete = obsolete;
+    for (id, keys) in find_absent(map.objects.values(), &views, &detections, s, ucfg) {
+        tracing::debug!(id, voxels = keys.len(), "absent in plain view");
+        obsolete.obsolete.entry(id).or_default().extend(keys);
     }
     // Which objects go, which lose voxels.
     let mut next = map.clone();
@@ -164,6 +182,17 @@ pub fn update_map(
     for (id, o) in next.objects.range(first_new_id..) {
         tracing::debug!(id, class = %o.class, voxels = o.voxels.len(), detections = o.n_detections, "new object");
     }
+    // Parts follow their parent (a handle on a door that opened), before re-identification
+    // can hand a part's id to a look-alike elsewhere.
+    let parts = PartsInput {
+        before: map,
+        graph,
+        obsolete: &obsolete,
+        views: &views,
+        detections: &detections,
+        first_new_id,
+    };
+    report.followed = follow_parts(&parts, &mut next, &mut removed_objects, config);
     // Moved objects: a new object that looks like a removed one of the same class takes its id.
     let reid = reidentify(&mut next, &removed_objects, first_new_id, config);
     let new_ids: BTreeSet<u32> = next
@@ -174,7 +203,9 @@ pub fn update_map(
         .collect();
     report.added = new_ids.iter().copied().collect();
     report.reidentified = reid.iter().copied().collect();
-    report.removed.retain(|id| !reid.contains(id));
+    report
+        .removed
+        .retain(|id| !reid.contains(id) && !report.followed.contains(id));
 
     // The affected sub-graph: changed, removed and new objects, their parents, those parents'
     // children, and the changed objects' own children.
@@ -204,6 +235,194 @@ pub fn update_map(
     report.affected = affected.into_iter().collect();
     report.changed_edges = changed_edges.into_iter().collect();
     Ok((next, next_graph, report))
+}
+
+/// What [`follow_parts`] reads of the update.
+struct PartsInput<'a> {
+    before: &'a ObjectMap,
+    graph: &'a SceneGraph,
+    obsolete: &'a ObsoleteReport,
+    views: &'a [View<'a>],
+    detections: &'a [&'a [crate::perception::Detection]],
+    first_new_id: u32,
+}
+
+fn mean_point(points: impl Iterator<Item = Point3>) -> Option<Point3> {
+    let (mut sum, mut n) = (nalgebra::Vector3::<Real>::zeros(), 0usize);
+    for p in points {
+        sum += p.coords;
+        n += 1;
+    }
+    (n > 0).then(|| Point3::from(sum / n as Real))
+}
+
+/// Carries the parts (`scene_graph.part_classes`, `belong` to a parent) that ride on a front
+/// that moved: the parent's contradicted voxels and its newly integrated ones give the door
+/// turn or drawer slide ([`estimate_front_motion`]), the part's voxels are moved by it, and
+/// then either a new detection of the part's class where it landed takes the part's id (the
+/// part re-observed), or the carried voxels are kept unless the new views see through them.
+/// Followed parts leave `removed` (they did not vanish). Returns their ids.
+fn follow_parts(
+    input: &PartsInput<'_>,
+    next: &mut ObjectMap,
+    removed: &mut BTreeMap<u32, MapObject>,
+    config: &Config,
+) -> Vec<u32> {
+    let ucfg = &config.update;
+    let s = input.before.voxel_size;
+    let mut fits = BTreeMap::new();
+    let mut followed = Vec::new();
+    for (id, part) in &input.before.objects {
+        if !config.scene_graph.part_classes.contains(&part.class) {
+            continue;
+        }
+        let Some(edge) = input.graph.edges.get(id) else {
+            continue;
+        };
+        let (Some(parent), Relation::Belong) = (edge.parent, edge.relation) else {
+            continue;
+        };
+        let (Some(lost), Some(old_parent), Some(new_parent)) = (
+            input.obsolete.obsolete.get(&parent),
+            input.before.objects.get(&parent),
+            next.objects.get(&parent),
+        ) else {
+            continue;
+        };
+        let lost: Vec<VoxelKey> = lost.iter().copied().collect();
+        let part_keys: Vec<VoxelKey> = part.voxels.keys().copied().collect();
+        if !rides_on(&part_keys, &lost, s, ucfg) {
+            continue;
+        }
+        let fit = *fits.entry(parent).or_insert_with(|| {
+            let gained: Vec<VoxelKey> = new_parent
+                .voxels
+                .keys()
+                .filter(|k| !old_parent.voxels.contains_key(*k))
+                .copied()
+                .collect();
+            let fit = estimate_front_motion(&lost, &gained, s, ucfg);
+            tracing::debug!(
+                parent,
+                lost = lost.len(),
+                gained = gained.len(),
+                ?fit,
+                "front motion"
+            );
+            fit
+        });
+        let Some(fit) = fit else {
+            continue;
+        };
+        let carried = carry(&part_keys, &fit.motion, s);
+        let Some(landing) = mean_point(carried.iter().map(|k| key_centre(k, s))) else {
+            continue;
+        };
+        // Re-observed where it landed: the new detection is the part.
+        let seen = next
+            .objects
+            .range(input.first_new_id..)
+            .filter(|(_, o)| o.class == part.class)
+            .filter_map(|(nid, o)| Some(((o.centroid(s)? - landing).norm(), *nid)))
+            .filter(|(d, _)| *d <= ucfg.part_follow_match_m)
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        if let Some((_, nid)) = seen
+            && let Some(mut o) = next.objects.remove(&nid)
+        {
+            tracing::debug!(
+                part = id,
+                detection = nid,
+                "part re-observed where its front carried it"
+            );
+            o.id = *id;
+            next.objects.insert(*id, o);
+            removed.remove(id);
+            followed.push(*id);
+            continue;
+        }
+        // The views saw one face of the moved front (often its inside): the part sits on the
+        // front's outer side, so it is pushed outwards until the views stop contradicting it
+        // (depth through it, or its place in plain view without its detection).
+        let lost_keys: Vec<VoxelKey> = input
+            .obsolete
+            .obsolete
+            .get(&parent)
+            .map(|l| l.iter().copied().collect())
+            .unwrap_or_default();
+        let out_dir = outward_after(&fit, &part_keys, &lost_keys, s);
+        let steps = (ucfg.part_ride_distance_m / s).round() as i32;
+        let mut placed = None;
+        for k in 0..=steps {
+            let keys = shifted(&carried, out_dir, k as Real * s, s);
+            let mut voxels = VoxelSet::new();
+            for (key, (_, v)) in keys.iter().zip(&part.voxels) {
+                add_voxel(&mut voxels, *key, *v);
+            }
+            if consistent_with_views(*id, &part.class, &part.class_votes, &voxels, input, config) {
+                placed = Some((k, voxels));
+                break;
+            }
+        }
+        let Some((pushed, voxels)) = placed else {
+            tracing::debug!(
+                part = id,
+                "the views rule out every place the front could carry the part to"
+            );
+            continue;
+        };
+        tracing::debug!(part = id, pushed_voxels = pushed, "carried part placed");
+        tracing::debug!(
+            part = id,
+            support = fit.support,
+            "part carried by its front"
+        );
+        let mut moved = part.clone();
+        moved.voxels = voxels;
+        next.objects.insert(*id, moved);
+        removed.remove(id);
+        followed.push(*id);
+    }
+    followed
+}
+
+/// Whether carried voxels of a part agree with the new views: not seen through (Eq. 12) by a
+/// majority of the views that see them, and not in plain view without a detection of the part.
+fn consistent_with_views(
+    id: u32,
+    class: &str,
+    class_votes: &BTreeMap<String, u32>,
+    voxels: &VoxelSet,
+    input: &PartsInput<'_>,
+    config: &Config,
+) -> bool {
+    let ucfg = &config.update;
+    let s = input.before.voxel_size;
+    let check = find_obsolete(
+        voxels.iter().map(|(k, v)| StoredVoxel {
+            object: id,
+            key: *k,
+            color: v.color(),
+        }),
+        input.views,
+        s,
+        ucfg,
+    );
+    if 2 * check.obsolete_voxels() > check.visible_voxels() && check.visible_voxels() > 0 {
+        return false;
+    }
+    let probe = MapObject {
+        id,
+        class: class.to_string(),
+        class_votes: class_votes.clone(),
+        voxels: voxels.clone(),
+        image_feature: Vec::new(),
+        text_feature: Vec::new(),
+        n_detections: 0,
+        score_sum: 0.0,
+    };
+    let absent = find_absent([&probe], input.views, input.detections, s, ucfg);
+    let gone = absent.get(&id).map_or(0, BTreeSet::len);
+    2 * gone <= voxels.len()
 }
 
 /// Gives removed objects' ids to new objects (ids >= `first_new_id`) of the same class that
