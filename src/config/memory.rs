@@ -20,6 +20,10 @@ pub struct AssociationConfig {
     pub delta_nn_m: f32,
     /// The merge pass fuses two objects whose Eq. 6 similarity exceeds this.
     pub merge_similarity: f32,
+    /// The merge pass also fuses two objects of one class when this share of the smaller one's
+    /// voxels lies inside the larger one's box (a part of it seen later from another side,
+    /// sharing no voxel with it). 0 turns this off.
+    pub merge_nested_share: f32,
     /// Run the merge pass every this many keyframes (and once at the end of the scan).
     pub merge_every_keyframes: u32,
     /// Re-run DBSCAN denoising on every object every this many keyframes.
@@ -46,6 +50,7 @@ impl Default for AssociationConfig {
             delta_sim: 0.75,
             delta_nn_m: 0.01,
             merge_similarity: 0.8,
+            merge_nested_share: 0.9,
             merge_every_keyframes: 20,
             denoise_every_keyframes: 20,
             min_text_cosine: 0.65,
@@ -80,6 +85,12 @@ impl AssociationConfig {
         in_range(
             "association.merge_similarity",
             self.merge_similarity,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "association.merge_nested_share",
+            self.merge_nested_share,
             0.0,
             1.0,
         )?;
@@ -246,6 +257,9 @@ pub struct UpdateConfig {
     /// mask of its object's class over it, is absent (a flat object that left a table: Eq. 12
     /// cannot see through a phone's thickness). 0 turns the rule off.
     pub absence_min_views: u32,
+    /// An object is removed, too, when the voxels it keeps span less than this share of its
+    /// extent along some axis (what remains is too small to be the object; 0 turns it off).
+    pub remove_min_extent_share: f32,
 }
 
 impl Default for UpdateConfig {
@@ -270,6 +284,7 @@ impl Default for UpdateConfig {
             part_ride_distance_m: 0.05,
             part_follow_match_m: 0.1,
             absence_min_views: 2,
+            remove_min_extent_share: 0.7,
         }
     }
 }

@@ -182,13 +182,113 @@ pub fn estimate_front_motion(
         &gained_pts,
         cfg.part_follow_tolerance_m,
     )
-    .map(|m| MotionFit {
-        motion: m,
-        support: support(&m),
-        normal,
+    .map(|m| {
+        // ICP of a plane onto a plane slides freely along it, and the lost front is often
+        // shorter than the door (near the hinge the open door still fills the old place): the
+        // slide is fixed by asking that the moved front also cover the newly seen surface in
+        // its own plane, not only land on it.
+        let m = slide_to_cover(&m, &scored, gained, dir, normal, s, cfg);
+        MotionFit {
+            motion: m,
+            support: support(&m),
+            normal,
+        }
     })
     .filter(|r| r.support >= best.support - 0.05);
     Some(refined.unwrap_or(best))
+}
+
+/// The motion followed by a slide of `by` metres along the moved front's direction.
+fn slid(m: &FrontMotion, dir_after: [Real; 2], by: Real) -> FrontMotion {
+    let mut p = Planar::of(m);
+    p.t = [p.t[0] + by * dir_after[0], p.t[1] + by * dir_after[1]];
+    p.motion()
+}
+
+/// Slides a door turn along the moved front so that the front's free end meets the end of the
+/// newly seen surface in its plane. The lost front's free end is whole (the door left that
+/// place entirely), its hinge end may not be (the open door still fills the corner at the
+/// hinge), so the free end is the one to trust. A drawer slide keeps only its travel along the
+/// front's normal (sideways, a plane slides on itself).
+fn slide_to_cover(
+    m: &FrontMotion,
+    front: &[Point3],
+    gained: &[VoxelKey],
+    dir: [Real; 2],
+    normal: [Real; 2],
+    s: Real,
+    cfg: &UpdateConfig,
+) -> FrontMotion {
+    let hinge = match *m {
+        FrontMotion::Prismatic { travel } => {
+            let along = travel[0] * normal[0] + travel[1] * normal[1];
+            return FrontMotion::Prismatic {
+                travel: [along * normal[0], along * normal[1]],
+            };
+        }
+        FrontMotion::Revolute { hinge, .. } => hinge,
+    };
+    let tol = cfg.part_follow_tolerance_m;
+    let moved: Vec<Point3> = front.iter().map(|p| m.apply(p)).collect();
+    let d = m.turn(dir);
+    let n_after = m.turn(normal);
+    let along = |x: Real, y: Real| (x - hinge[0]) * d[0] + (y - hinge[1]) * d[1];
+    let (lo, hi) = moved.iter().fold((Real::MAX, Real::MIN), |(lo, hi), p| {
+        let a = along(p.x, p.y);
+        (lo.min(a), hi.max(a))
+    });
+    // u points from the hinge to the free end.
+    let (u, free) = if hi.abs() >= lo.abs() {
+        (1.0, hi)
+    } else {
+        (-1.0, -lo)
+    };
+    let off0 = moved
+        .iter()
+        .map(|p| (p.x - hinge[0]) * n_after[0] + (p.y - hinge[1]) * n_after[1])
+        .sum::<Real>()
+        / moved.len().max(1) as Real;
+    let (zlo, zhi) = moved.iter().fold((Real::MAX, Real::MIN), |(lo, hi), p| {
+        (lo.min(p.z), hi.max(p.z))
+    });
+    let reach = 0.1 as Real;
+    let bins = (2.0 * reach / s).round() as usize + 1;
+    let mut filled = vec![false; bins];
+    for k in gained {
+        let g = centre(k, s);
+        let off = (g.x - hinge[0]) * n_after[0] + (g.y - hinge[1]) * n_after[1];
+        if (off - off0).abs() > tol || g.z < zlo - tol || g.z > zhi + tol {
+            continue;
+        }
+        let a = u * along(g.x, g.y) - (free - reach);
+        if a < -0.5 * s {
+            continue;
+        }
+        let i = (a / s).round() as usize;
+        if i < bins {
+            filled[i] = true;
+        }
+    }
+    // The newly seen surface runs from inside the door outwards; its end is the last filled
+    // bin before a gap of two.
+    if !filled.first().copied().unwrap_or(false) && !filled.get(1).copied().unwrap_or(false) {
+        return *m;
+    }
+    let mut end = 0usize;
+    let mut gap = 0;
+    for (i, f) in filled.iter().enumerate() {
+        if *f {
+            end = i;
+            gap = 0;
+        } else {
+            gap += 1;
+            if gap >= 2 {
+                break;
+            }
+        }
+    }
+    let by = (free - reach + end as Real * s) - free;
+    slid(m, [u * d[0], u * d[1]], by)
 }
 
 /// A planar rigid motion `p -> R(angle) p + t` (x, y only).

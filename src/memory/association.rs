@@ -182,7 +182,29 @@ pub fn merge_candidates(
             } else {
                 (ob, oa)
             };
-            let sim = similarity(small, large, &offsets, cfg);
+            let mut sim = similarity(small, large, &offsets, cfg);
+            // A piece of one object seen later from another side (a chair under a table shows
+            // its far legs to a new view) shares no voxels with what the map held, but lies
+            // inside its box: of one class, that is the same object.
+            let (sbox, lbox) = if oa.voxels.len() <= ob.voxels.len() {
+                (ba, bb)
+            } else {
+                (bb, ba)
+            };
+            if cfg.merge_nested_share > 0.0
+                && small.class == large.class
+                && boxes_overlap(sbox, lbox, 1)
+            {
+                let inside = small
+                    .voxels
+                    .keys()
+                    .filter(|k| (0..3).all(|i| lbox.0[i] - 1 <= k[i] && k[i] <= lbox.1[i] + 1))
+                    .count() as Real
+                    / small.voxels.len().max(1) as Real;
+                if inside >= cfg.merge_nested_share {
+                    sim.total = sim.total.max(inside);
+                }
+            }
             if sim.total > cfg.merge_similarity {
                 pairs.push((*a, *b, sim));
             }
@@ -318,6 +340,45 @@ mod tests {
             "object 1 takes part in one merge per pass: {pairs:?}"
         );
         assert_eq!((pairs[0].0, pairs[0].1), (1, 2));
+    }
+
+    /// A chair's far legs, first seen by a later view: no voxel near what the map held of the
+    /// chair (its seat and near legs), but inside its box. Of one class they merge; a mug
+    /// inside a bowl's box does not join the bowl.
+    #[test]
+    fn a_piece_inside_an_object_of_its_class_merges() {
+        let cfg = AssociationConfig::default();
+        let seat: Vec<VoxelKey> = (0..40)
+            .flat_map(|x| (0..40).map(move |y| [x, y, 45]))
+            .chain((0..45).map(|z| [0, 0, z]))
+            .collect();
+        let far_leg: Vec<VoxelKey> = (0..45).map(|z| [39, 39, z]).collect();
+        let mut objects = BTreeMap::new();
+        objects.insert(1, obj(seat, vec![1.0, 0.0]));
+        // A different look (seen from behind, in shadow): Eq. 6 alone would not merge it.
+        let mut leg = obj(far_leg.clone(), vec![0.0, 1.0]);
+        leg.text_feature = vec![1.0, 0.0];
+        objects.insert(2, leg.clone());
+        let boxes = |objects: &BTreeMap<u32, MapObject>| -> BTreeMap<u32, KeyBox> {
+            objects
+                .iter()
+                .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
+                .collect()
+        };
+        let pairs = merge_candidates(&objects, &boxes(&objects), 0.01, &cfg, None, &[]);
+        assert_eq!(
+            pairs.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>(),
+            vec![(1, 2)]
+        );
+        let off = AssociationConfig {
+            merge_nested_share: 0.0,
+            ..cfg.clone()
+        };
+        assert!(merge_candidates(&objects, &boxes(&objects), 0.01, &off, None, &[]).is_empty());
+        let mut other = leg;
+        other.class = "bowl".into();
+        objects.insert(2, other);
+        assert!(merge_candidates(&objects, &boxes(&objects), 0.01, &cfg, None, &[]).is_empty());
     }
 
     /// A pen lying on a table: every pen voxel is within δ_nn of the table top and the colours

@@ -7,7 +7,9 @@
 //! a bag today; relocalisation goes in front of this one function later).
 
 use super::absence::find_absent;
-use super::articulation::{carry, estimate_front_motion, outward_after, rides_on, shifted};
+use super::articulation::{
+    MotionFit, carry, estimate_front_motion, outward_after, rides_on, shifted,
+};
 use super::map::ObjectMap;
 use super::mapping::{KeyframeInput, MapBuilder, MappingError, MappingStats};
 use super::object::{MapObject, key_centre, normalized_cosine};
@@ -47,8 +49,10 @@ pub struct UpdateReport {
     pub frames: usize,
     /// Stored voxels the new views saw (confirmed or contradicted).
     pub visible_voxels: usize,
-    /// Stored voxels found obsolete.
+    /// Stored voxels found obsolete (Eq. 8-12).
     pub obsolete_voxels: usize,
+    /// Stored voxels found absent: in plain view without a detection of their object's class.
+    pub absent_voxels: usize,
     pub contradicted_fraction: Real,
     /// Objects removed because they lost more than `update.remove_object_fraction`.
     pub removed: Vec<u32>,
@@ -58,6 +62,8 @@ pub struct UpdateReport {
     pub reidentified: Vec<u32>,
     /// Parts carried by their parent's opened front (or re-observed where it carried them).
     pub followed: Vec<u32>,
+    /// Parents whose front (door, drawer) was found to have moved, with a part riding on it.
+    pub opened: Vec<u32>,
     /// Objects that did not exist before.
     pub added: Vec<u32>,
     /// Objects whose edges were recomputed.
@@ -134,6 +140,7 @@ pub fn update_map(
     let mut obsolete = obsolete;
     for (id, keys) in find_absent(map.objects.values(), &views, &detections, s, ucfg) {
         tracing::debug!(id, voxels = keys.len(), "absent in plain view");
+        report.absent_voxels += keys.len();
         obsolete.obsolete.entry(id).or_default().extend(keys);
     }
     // Which objects go, which lose voxels.
@@ -145,7 +152,19 @@ pub fn update_map(
             continue;
         };
         let total = obj.voxels.len().max(1);
-        if keys.len() as Real / total as Real > ucfg.remove_object_fraction {
+        let most_gone = keys.len() as Real / total as Real > ucfg.remove_object_fraction;
+        // What remains may be too small to be the object even when it is the larger part
+        // (a phone moved 5 cm along its width keeps the strip it still covers).
+        let shrunk = extent_kept(obj, keys) < ucfg.remove_min_extent_share;
+        if shrunk && !most_gone {
+            tracing::debug!(
+                id,
+                gone = keys.len(),
+                total,
+                "what remains is too small to be the object"
+            );
+        }
+        if most_gone || shrunk {
             removed_voxels += obj.voxels.len();
             if let Some(o) = next.objects.remove(id) {
                 removed_objects.insert(*id, o);
@@ -192,7 +211,8 @@ pub fn update_map(
         detections: &detections,
         first_new_id,
     };
-    report.followed = follow_parts(&parts, &mut next, &mut removed_objects, config);
+    (report.followed, report.opened) =
+        follow_parts(&parts, &mut next, &mut removed_objects, config);
     // Moved objects: a new object that looks like a removed one of the same class takes its id.
     let reid = reidentify(&mut next, &removed_objects, first_new_id, config);
     let new_ids: BTreeSet<u32> = next
@@ -237,6 +257,42 @@ pub fn update_map(
     Ok((next, next_graph, report))
 }
 
+/// The smallest share, over the three axes, of an object's extent that its voxels outside
+/// `gone` keep (1 when nothing goes, 0 when nothing remains). Extents run from the 5th to the
+/// 95th percentile of the voxel coordinates, so that a few stray voxels at the old place (the
+/// odd one no view saw) do not stand for the whole object.
+fn extent_kept(object: &MapObject, gone: &BTreeSet<VoxelKey>) -> Real {
+    if gone.is_empty() {
+        return 1.0;
+    }
+    let span = |mut v: Vec<i32>| -> Option<Real> {
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_unstable();
+        let at = |q: Real| v[((v.len() - 1) as Real * q).round() as usize];
+        Some((at(0.95) - at(0.05) + 1) as Real)
+    };
+    (0..3)
+        .map(|a| {
+            let before = span(object.voxels.keys().map(|k| k[a]).collect());
+            let kept = span(
+                object
+                    .voxels
+                    .keys()
+                    .filter(|k| !gone.contains(*k))
+                    .map(|k| k[a])
+                    .collect(),
+            );
+            match (before, kept) {
+                (Some(b), Some(k)) => k / b,
+                (Some(_), None) => 0.0,
+                _ => 1.0,
+            }
+        })
+        .fold(1.0, Real::min)
+}
+
 /// What [`follow_parts`] reads of the update.
 struct PartsInput<'a> {
     before: &'a ObjectMap,
@@ -261,13 +317,14 @@ fn mean_point(points: impl Iterator<Item = Point3>) -> Option<Point3> {
 /// turn or drawer slide ([`estimate_front_motion`]), the part's voxels are moved by it, and
 /// then either a new detection of the part's class where it landed takes the part's id (the
 /// part re-observed), or the carried voxels are kept unless the new views see through them.
-/// Followed parts leave `removed` (they did not vanish). Returns their ids.
+/// Followed parts leave `removed` (they did not vanish). Returns their ids, and the parents
+/// whose front moved.
 fn follow_parts(
     input: &PartsInput<'_>,
     next: &mut ObjectMap,
     removed: &mut BTreeMap<u32, MapObject>,
     config: &Config,
-) -> Vec<u32> {
+) -> (Vec<u32>, Vec<u32>) {
     let ucfg = &config.update;
     let s = input.before.voxel_size;
     let mut fits = BTreeMap::new();
@@ -282,35 +339,38 @@ fn follow_parts(
         let (Some(parent), Relation::Belong) = (edge.parent, edge.relation) else {
             continue;
         };
-        let (Some(lost), Some(old_parent), Some(new_parent)) = (
+        let (Some(lost), Some(old_parent)) = (
             input.obsolete.obsolete.get(&parent),
             input.before.objects.get(&parent),
-            next.objects.get(&parent),
         ) else {
             continue;
         };
+        if !next.objects.contains_key(&parent) {
+            continue;
+        }
         let lost: Vec<VoxelKey> = lost.iter().copied().collect();
         let part_keys: Vec<VoxelKey> = part.voxels.keys().copied().collect();
         if !rides_on(&part_keys, &lost, s, ucfg) {
             continue;
         }
-        let fit = *fits.entry(parent).or_insert_with(|| {
-            let gained: Vec<VoxelKey> = new_parent
-                .voxels
-                .keys()
-                .filter(|k| !old_parent.voxels.contains_key(*k))
-                .copied()
-                .collect();
-            let fit = estimate_front_motion(&lost, &gained, s, ucfg);
-            tracing::debug!(
-                parent,
-                lost = lost.len(),
-                gained = gained.len(),
-                ?fit,
-                "front motion"
-            );
-            fit
-        });
+        if let std::collections::btree_map::Entry::Vacant(slot) = fits.entry(parent) {
+            let (fit, pieces) =
+                front_fit(parent, old_parent, &lost, next, input.first_new_id, config);
+            // The front seen at its new place may have become an object of its own (its mask
+            // barely overlaps what the map held of the parent): the fit shows it is the parent's.
+            if fit.is_some() {
+                for piece in &pieces {
+                    if let Some(o) = next.objects.remove(piece)
+                        && let Some(p) = next.objects.get_mut(&parent)
+                    {
+                        tracing::debug!(parent, piece, "the moved front rejoins its parent");
+                        p.fuse(&o);
+                    }
+                }
+            }
+            slot.insert(fit);
+        }
+        let fit = fits.get(&parent).copied().flatten();
         let Some(fit) = fit else {
             continue;
         };
@@ -382,7 +442,69 @@ fn follow_parts(
         removed.remove(id);
         followed.push(*id);
     }
-    followed
+    let opened = fits
+        .iter()
+        .filter(|(_, f)| f.is_some())
+        .map(|(p, _)| *p)
+        .collect();
+    (followed, opened)
+}
+
+/// The parent's front motion, from its `lost` voxels and what it gained: its own new voxels and
+/// those of new objects of its class that touch it (returned, to be fused into it).
+fn front_fit(
+    parent: u32,
+    old_parent: &MapObject,
+    lost: &[VoxelKey],
+    next: &ObjectMap,
+    first_new_id: u32,
+    config: &Config,
+) -> (Option<MotionFit>, Vec<u32>) {
+    let ucfg = &config.update;
+    let s = next.voxel_size;
+    let Some(new_parent) = next.objects.get(&parent) else {
+        return (None, Vec::new());
+    };
+    let mut gained: Vec<VoxelKey> = new_parent
+        .voxels
+        .keys()
+        .filter(|k| !old_parent.voxels.contains_key(*k))
+        .copied()
+        .collect();
+    let touches = |o: &MapObject| {
+        o.voxels.keys().any(|k| {
+            (-1..=1).any(|dx| {
+                (-1..=1).any(|dy| {
+                    (-1..=1).any(|dz| {
+                        new_parent
+                            .voxels
+                            .contains_key(&[k[0] + dx, k[1] + dy, k[2] + dz])
+                    })
+                })
+            })
+        })
+    };
+    let pieces: Vec<u32> = next
+        .objects
+        .range(first_new_id..)
+        .filter(|(_, o)| o.class == new_parent.class && touches(o))
+        .map(|(id, _)| *id)
+        .collect();
+    for id in &pieces {
+        if let Some(o) = next.objects.get(id) {
+            gained.extend(o.voxels.keys().copied());
+        }
+    }
+    let fit = estimate_front_motion(lost, &gained, s, ucfg);
+    tracing::debug!(
+        parent,
+        lost = lost.len(),
+        gained = gained.len(),
+        ?pieces,
+        ?fit,
+        "front motion"
+    );
+    (fit, pieces)
 }
 
 /// Whether carried voxels of a part agree with the new views: not seen through (Eq. 12) by a

@@ -397,3 +397,317 @@ fn an_unchanged_scene_changes_nothing() -> Result<(), UpdateError> {
     }
     Ok(())
 }
+
+/// Detections of one class merged into one (a cabinet's body and its door are one object to
+/// the detector).
+fn merged_by_class(dets: Vec<Detection>) -> Vec<Detection> {
+    let mut by_class: BTreeMap<String, Vec<Detection>> = BTreeMap::new();
+    for d in dets {
+        by_class.entry(d.class_name.clone()).or_default().push(d);
+    }
+    by_class
+        .into_values()
+        .filter_map(|ds| {
+            let first = ds.first()?.clone();
+            let pixels: Vec<(u32, u32)> = ds.iter().flat_map(|d| d.mask.pixels()).collect();
+            let mut d =
+                Detection::from_mask(first.class_name.clone(), 0.9, Mask::from_pixels(&pixels))?;
+            d.image_feature = first.image_feature;
+            d.text_feature = first.text_feature;
+            Some(d)
+        })
+        .collect()
+}
+
+const WOOD: [u8; 3] = [140, 90, 50];
+
+fn cabinet_body() -> Block {
+    Block {
+        class: "cabinet",
+        lo: [200, -40, 0],
+        hi: [240, 40, 80],
+        rgb: WOOD,
+    }
+}
+
+#[test]
+fn a_handle_rides_its_opened_door_to_where_the_camera_cannot_see_it() -> Result<(), UpdateError> {
+    // A cabinet faces the camera; its 3 cm door is hinged at (1.97, 0.40) and has a handle
+    // 20 cm from its free end. The door then turns by -90 degrees towards the camera: it sticks
+    // out along -x at y = 0.37..0.40, and the handle, on its outer face, is at x = 1.35..1.37,
+    // y = 0.40..0.43, hidden from the camera behind the door.
+    let door = Block {
+        class: "cabinet",
+        lo: [197, -40, 0],
+        hi: [200, 40, 80],
+        rgb: WOOD,
+    };
+    let handle = Block {
+        class: "handle",
+        lo: [194, -22, 35],
+        hi: [197, -20, 47],
+        rgb: [200, 200, 210],
+    };
+    let mut map = ObjectMap::new(S);
+    let mut cabinet = cabinet_body().object(1);
+    cabinet.voxels.extend(door.voxels());
+    map.objects.insert(1, cabinet);
+    map.objects.insert(2, handle.object(2));
+    map.next_id = 3;
+    let keys = map.sorted_keys();
+    let graph = SceneGraph::build(&map.graph_input(&keys), S, &Config::default().scene_graph);
+    assert_eq!(
+        graph.edges.get(&2).map(|e| (e.parent, e.relation)),
+        Some((Some(1), Relation::Belong)),
+        "the handle belongs to the cabinet before"
+    );
+
+    let open_door = Block {
+        lo: [117, 37, 0],
+        hi: [197, 40, 80],
+        ..door.clone()
+    };
+    let moved_handle = Block {
+        lo: [135, 40, 35],
+        hi: [137, 43, 47],
+        ..handle.clone()
+    };
+    let now = [cabinet_body(), open_door, moved_handle];
+    let cam = camera();
+    let images: Vec<_> = (0..2)
+        .map(|_| {
+            let (d, c, dets) = render(&now, 0.0);
+            (d, c, merged_by_class(dets))
+        })
+        .collect();
+    assert!(
+        images[0].2.iter().all(|d| d.class_name != "handle"),
+        "the camera must not see the handle at its new place"
+    );
+    let frames = frames_of(&images, &cam, 0.0);
+    let (next, next_graph, report) = update_map(&map, &graph, &frames, &Config::default(), false)?;
+    assert_eq!(report.followed, vec![2], "{report:?}");
+    assert_eq!(report.opened, vec![1], "{report:?}");
+    assert!(!report.removed.contains(&2), "{report:?}");
+    let c = next
+        .objects
+        .get(&2)
+        .and_then(|o| o.centroid(S))
+        .expect("the handle is still mapped");
+    // The true handle's centre, in voxel centres.
+    let truth = Point3::new(1.355, 0.41, 0.405);
+    assert!(
+        (c - truth).norm() < 0.03,
+        "handle at {c:?}, truly at {truth:?}"
+    );
+    assert_eq!(
+        next_graph.edges.get(&2).map(|e| (e.parent, e.relation)),
+        Some((Some(1), Relation::Belong)),
+        "the carried handle still belongs to its cabinet"
+    );
+    Ok(())
+}
+
+/// The camera turned 29 degrees to its right for [`door_open_in_view`].
+const YAW: Real = -0.5;
+
+/// A cabinet to the camera's right (y = -1.40..-0.60) whose door, hinged at (1.97, -0.60), has
+/// turned by -90 degrees: its outer face, towards the camera, now lies at y = -0.60, and where
+/// the door carried the handle (x = 1.35..1.37, y = -0.60..-0.57) is in plain view. With the
+/// handle there or not, as `handle_there` says: the map, the graph and two views.
+fn door_open_in_view(handle_there: bool) -> (ObjectMap, SceneGraph, Vec<Rendered>) {
+    let body = Block {
+        lo: [200, -140, 0],
+        hi: [240, -60, 80],
+        ..cabinet_body()
+    };
+    let door = Block {
+        lo: [197, -140, 0],
+        hi: [200, -60, 80],
+        ..cabinet_body()
+    };
+    let handle = Block {
+        class: "handle",
+        lo: [194, -122, 35],
+        hi: [197, -120, 47],
+        rgb: [200, 200, 210],
+    };
+    let mut map = ObjectMap::new(S);
+    let mut cabinet = body.object(1);
+    cabinet.voxels.extend(door.voxels());
+    map.objects.insert(1, cabinet);
+    map.objects.insert(2, handle.object(2));
+    map.next_id = 3;
+    let keys = map.sorted_keys();
+    let graph = SceneGraph::build(&map.graph_input(&keys), S, &Config::default().scene_graph);
+    let mut now = vec![
+        body,
+        Block {
+            lo: [117, -63, 0],
+            hi: [197, -60, 80],
+            ..door
+        },
+    ];
+    if handle_there {
+        now.push(Block {
+            lo: [135, -60, 35],
+            hi: [137, -57, 47],
+            ..handle
+        });
+    }
+    let images = (0..2)
+        .map(|_| {
+            let (d, c, dets) = render(&now, YAW);
+            (d, c, merged_by_class(dets))
+        })
+        .collect();
+    (map, graph, images)
+}
+
+#[test]
+fn a_handle_seen_where_its_door_carried_it_keeps_its_id() -> Result<(), UpdateError> {
+    let (map, graph, images) = door_open_in_view(true);
+    let cam = camera();
+    let frames = frames_of(&images, &cam, YAW);
+    let (next, _, report) = update_map(&map, &graph, &frames, &Config::default(), false)?;
+    assert_eq!(report.followed, vec![2], "{report:?}");
+    assert_eq!(
+        next.objects
+            .values()
+            .filter(|o| o.class == "handle")
+            .count(),
+        1,
+        "one handle: {report:?}"
+    );
+    let c = next
+        .objects
+        .get(&2)
+        .and_then(|o| o.centroid(S))
+        .expect("the handle keeps its id");
+    assert!(
+        (c.x - 1.355).abs() < 0.03 && (c.y + 0.59).abs() < 0.03,
+        "handle at {c:?}"
+    );
+    Ok(())
+}
+
+#[test]
+fn a_handle_is_not_carried_where_the_views_show_the_door_bare() -> Result<(), UpdateError> {
+    // The same opened door, but the handle came off: the views show the door's outer face bare
+    // where the door would have carried it, so the handle is gone.
+    let (map, graph, images) = door_open_in_view(false);
+    let cam = camera();
+    let frames = frames_of(&images, &cam, YAW);
+    let (next, _, report) = update_map(&map, &graph, &frames, &Config::default(), false)?;
+    assert_eq!(
+        report.opened,
+        vec![1],
+        "the door's turn is found: {report:?}"
+    );
+    assert!(report.followed.is_empty(), "{report:?}");
+    assert!(report.removed.contains(&2), "{report:?}");
+    assert!(
+        !next.objects.values().any(|o| o.class == "handle"),
+        "{report:?}"
+    );
+    Ok(())
+}
+
+/// A phone: 15 x 7 cm and one voxel thick, lying on the table with its corner at (x, y) cm.
+fn phone_at(x: i32, y: i32) -> Block {
+    Block {
+        class: "phone",
+        lo: [x, y, 64],
+        hi: [x + 15, y + 7, 65],
+        rgb: [25, 25, 30],
+    }
+}
+
+/// Adds zero-mean depth noise (uniform, +-`amp_m`), seeded: a D455 at 1.5-2.5 m.
+/// One rendered view: depth, colour and detections.
+type Rendered = (DepthImage, RgbImage, Vec<Detection>);
+
+fn noisy(mut image: Rendered, seed: u64, amp_m: Real) -> Rendered {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    for d in &mut image.0.data {
+        if d.is_finite() && *d > 0.0 {
+            *d += rng.random_range(-amp_m..amp_m);
+        }
+    }
+    image
+}
+
+#[test]
+fn a_flat_object_moved_a_few_centimetres_leaves_no_copy_behind() -> Result<(), UpdateError> {
+    // A phone is thinner than delta_z: where it lay, the table top is a centimetre behind its
+    // voxels, which Eq. 12 cannot tell from the phone. Moved by 5, 10 and 15 cm along the table under
+    // +-4 mm depth noise, the map must hold one phone, at its new place.
+    for (shift_cm, seed) in [(5, 1u64), (10, 2), (15, 3)] {
+        let (map, graph) = map_of(&[table(), phone_at(170, -20)]);
+        let now = [table(), phone_at(170, -20 + shift_cm)];
+        let cam = camera();
+        let images: Vec<_> = (0..3)
+            .map(|i| noisy(render(&now, 0.0), seed * 10 + i, 0.004))
+            .collect();
+        let frames = frames_of(&images, &cam, 0.0);
+        let (next, _, report) = update_map(&map, &graph, &frames, &Config::default(), false)?;
+        let phones: Vec<&MapObject> = next
+            .objects
+            .values()
+            .filter(|o| o.class == "phone")
+            .collect();
+        assert_eq!(phones.len(), 1, "moved {shift_cm} cm: {report:?}");
+        let c = phones[0].centroid(S).expect("voxels");
+        // The true phone's centre, in voxel centres: y = (-20 + shift) + 3 cm.
+        let y = (-20 + shift_cm + 3) as Real * S;
+        assert!(
+            (c.y - y).abs() < 0.02,
+            "moved {shift_cm} cm: phone at y = {}, truly {y}: {report:?}",
+            c.y
+        );
+        assert_eq!(phones[0].id, 2, "the phone keeps its id: {report:?}");
+    }
+    Ok(())
+}
+
+#[test]
+fn absence_needs_views_with_detections() -> Result<(), UpdateError> {
+    // The phone left the table; two views show the bare table, but their detections are lost
+    // (a detector that failed): nothing says the phone is gone but Eq. 12, which cannot.
+    let (map, graph) = map_of(&[table(), phone_at(170, -20)]);
+    let now = [table()];
+    let cam = camera();
+    let blind: Vec<_> = (0..2)
+        .map(|_| {
+            let (d, c, _) = render(&now, 0.0);
+            (d, c, Vec::new())
+        })
+        .collect();
+    let (next, _, report) = update_map(
+        &map,
+        &graph,
+        &frames_of(&blind, &cam, 0.0),
+        &Config::default(),
+        false,
+    )?;
+    assert!(next.objects.contains_key(&2), "{report:?}");
+    // With the detections the views had, the phone goes.
+    let seeing: Vec<_> = (0..2).map(|_| render(&now, 0.0)).collect();
+    let (next, _, report) = update_map(
+        &map,
+        &graph,
+        &frames_of(&seeing, &cam, 0.0),
+        &Config::default(),
+        false,
+    )?;
+    assert!(!next.objects.contains_key(&2), "{report:?}");
+    assert_eq!(report.removed, vec![2]);
+    // And with the rule off, it stays: Eq. 12 alone cannot see a phone leave.
+    let mut config = Config::default();
+    config.update.absence_min_views = 0;
+    let (next, _, report) =
+        update_map(&map, &graph, &frames_of(&seeing, &cam, 0.0), &config, false)?;
+    assert!(next.objects.contains_key(&2), "{report:?}");
+    Ok(())
+}

@@ -24,15 +24,19 @@ pub enum ChangeLevel {
     Appearance,
     Shift,
     Removal,
+    /// Issue 11's variant of `minor`: a small (preferably flat) object moved 5-15 cm on its
+    /// support.
+    Nudge,
 }
 
 impl ChangeLevel {
     /// The levels in the order a recording applies them (each on top of the previous).
-    pub const ALL: [ChangeLevel; 4] = [
+    pub const ALL: [ChangeLevel; 5] = [
         ChangeLevel::Minor,
         ChangeLevel::Appearance,
         ChangeLevel::Shift,
         ChangeLevel::Removal,
+        ChangeLevel::Nudge,
     ];
 
     /// Directory and display name (`DIR/<name>/obs.mcap`).
@@ -42,6 +46,7 @@ impl ChangeLevel {
             ChangeLevel::Appearance => "appearance",
             ChangeLevel::Shift => "shift",
             ChangeLevel::Removal => "removal",
+            ChangeLevel::Nudge => "nudge",
         }
     }
 }
@@ -159,7 +164,64 @@ fn others_aabbs(scene: &Scene, site: &Site, skip: u32) -> Vec<(Point3, Point3)> 
 }
 
 fn minor(scene: &Scene, cfg: &SimConfig, rng: &mut ChaCha8Rng) -> Result<LevelChange, SimError> {
-    for id in movable(scene, rng) {
+    let ids = movable(scene, rng);
+    let moves = SmallMove {
+        level: ChangeLevel::Minor,
+        step_m: 0.05..0.18,
+        shift_m: 0.03..0.2,
+    };
+    move_on_support(scene, cfg, rng, &ids, &moves).ok_or_else(|| SimError::NoChange {
+        level: "minor",
+        reason: "no visible object can move < 0.2 m on its support".to_string(),
+    })?
+}
+
+/// Objects this flat or flatter (metres, top to bottom) are the ones `nudge` prefers: a
+/// phone, keys, a book, whose old place Eq. 12 cannot see through.
+const FLAT_M: Real = 0.04;
+
+/// The `nudge` level (issue 11): a small object, a flat one where there is one, moved by 5 to
+/// 15 cm on the same support, the move that leaves stale copies behind.
+fn nudge(scene: &Scene, cfg: &SimConfig, rng: &mut ChaCha8Rng) -> Result<LevelChange, SimError> {
+    let mut ids = movable(scene, rng);
+    let flat = |id: &u32| {
+        scene.object(*id).is_some_and(|o| {
+            let (lo, hi) = o.aabb();
+            hi.z - lo.z <= FLAT_M
+        })
+    };
+    // Flat ones first, each group in its shuffled order.
+    ids.sort_by_key(|id| !flat(id));
+    let moves = SmallMove {
+        level: ChangeLevel::Nudge,
+        step_m: 0.05..0.15,
+        shift_m: 0.05..0.15,
+    };
+    move_on_support(scene, cfg, rng, &ids, &moves).ok_or_else(|| SimError::NoChange {
+        level: "nudge",
+        reason: "no visible object can move 5-15 cm on its support".to_string(),
+    })?
+}
+
+/// How a small object moves on its own support.
+struct SmallMove {
+    level: ChangeLevel,
+    /// Length of the translation tried, metres.
+    step_m: std::ops::Range<Real>,
+    /// The centroid's shift that is accepted, metres.
+    shift_m: std::ops::Range<Real>,
+}
+
+/// Moves the first of `ids` that can move as `moves` says on its support and stays in view of
+/// the wrist camera. `None` when none can.
+fn move_on_support(
+    scene: &Scene,
+    cfg: &SimConfig,
+    rng: &mut ChaCha8Rng,
+    ids: &[u32],
+    moves: &SmallMove,
+) -> Option<Result<LevelChange, SimError>> {
+    for &id in ids {
         let Some(o) = scene.object(id).cloned() else {
             continue;
         };
@@ -170,7 +232,7 @@ fn minor(scene: &Scene, cfg: &SimConfig, rng: &mut ChaCha8Rng) -> Result<LevelCh
         let c0 = o.centroid();
         for _ in 0..40 {
             let (d, a) = (
-                rng.random_range(0.05..0.18),
+                rng.random_range(moves.step_m.clone()),
                 rng.random_range(0.0..std::f32::consts::TAU),
             );
             let turn = rng.random_range(-0.6..0.6);
@@ -186,24 +248,23 @@ fn minor(scene: &Scene, cfg: &SimConfig, rng: &mut ChaCha8Rng) -> Result<LevelCh
             moved.pose = pose;
             let moved = moved.clone();
             let shift = (moved.centroid() - c0).norm();
-            if !(0.03..0.2).contains(&shift) || !after.physical_problems().is_empty() {
+            if !moves.shift_m.contains(&shift) || !after.physical_problems().is_empty() {
                 continue;
             }
-            if !seen_from_wrist(&after, cfg, &moved.centroid(), id)? {
-                continue;
+            match seen_from_wrist(&after, cfg, &moved.centroid(), id) {
+                Ok(true) => {}
+                Ok(false) => continue,
+                Err(e) => return Some(Err(e)),
             }
-            return Ok(LevelChange {
-                level: ChangeLevel::Minor,
+            return Some(Ok(LevelChange {
+                level: moves.level,
                 changes: vec![change(&o, ChangeWhat::Moved, Some(&o), Some(&moved))],
                 regions: vec![moved.centroid()],
                 scene: after,
-            });
+            }));
         }
     }
-    Err(SimError::NoChange {
-        level: "minor",
-        reason: "no visible object can move < 0.2 m on its support".to_string(),
-    })
+    None
 }
 
 /// Opens a cabinet front: turns or slides the front parts, the handle and (for a drawer) the
@@ -450,6 +511,7 @@ pub fn apply_level(
         ChangeLevel::Appearance => appearance(scene, cfg, rng)?,
         ChangeLevel::Shift => shift(scene, cfg, rng)?,
         ChangeLevel::Removal => removal(scene, rng)?,
+        ChangeLevel::Nudge => nudge(scene, cfg, rng)?,
     };
     mark_visible(&mut out.scene, cfg)?;
     Ok(out)
