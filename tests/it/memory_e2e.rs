@@ -137,12 +137,14 @@ fn memory_digest(memory: &Path) -> String {
 /// the `shift` update, digested before the code moved into `input/`, `jobs/`, `eval/` and
 /// `store/` (issue 10), with the digest of `dovsg` at commit 4552ad2. The move must not change a
 /// byte; a deliberate change of behaviour updates these digests in the same commit and says
-/// why. The bags are named relative to the homes' folder because the store records the bag's
+/// why (re-pinned for issue 11: the merge pass fuses same-class pieces nested in an object's
+/// box, and updates remove absent voxels and remnants, carry parts with their fronts). The
+/// bags are named relative to the homes' folder because the store records the bag's
 /// path as given.
 #[test]
 fn memory_matches_the_digest_made_before_the_layout_move() {
-    const BUILD: &str = "memory.sqlite:1851392:75ef6ed2 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:11284:e20ba63e";
-    const UPDATE: &str = "memory.sqlite:3313664:ec64c1dc keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:14330:276cc5b5";
+    const BUILD: &str = "memory.sqlite:2306048:ae151d74 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:11279:179674fc";
+    const UPDATE: &str = "memory.sqlite:4079616:825707b2 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:13895:f0f4cbde";
     let homes_dir = homes().0.path();
     let home = homes()
         .1

@@ -1,4 +1,4 @@
-//! Scene changes at the paper's three levels plus removal, on generated homes: what each
+//! Scene changes at the paper's three levels plus removal and nudge, on generated homes: what each
 //! level does to the truth, that the home stays consistent, and the observation views.
 
 use dovsg::config::SimConfig;
@@ -18,7 +18,7 @@ fn levels_follow_the_paper() -> Result<(), SimError> {
     };
     for seed in [1u64, 8] {
         let plan = record::plan(seed, &cfg)?;
-        assert_eq!(plan.levels.len(), 4);
+        assert_eq!(plan.levels.len(), 5);
         let mut before = plan.scene.clone();
         let mut last_stamp = plan.scan.last().map(|v| v.stamp_ns).unwrap_or(START_NS);
         for level in &plan.levels {
@@ -91,6 +91,15 @@ fn levels_follow_the_paper() -> Result<(), SimError> {
                     assert!(d > 1.0, "shifted only {d} m");
                     assert_eq!(level.views.len(), 18, "old and new place observed");
                 }
+                ChangeLevel::Nudge => {
+                    let [c] = &level.changes[..] else {
+                        panic!("one object moves")
+                    };
+                    assert_eq!(c.what, ChangeWhat::Moved);
+                    assert_eq!(c.parent_before, c.parent_after, "same support");
+                    let d = dist(c.centroid_before, c.centroid_after);
+                    assert!((0.05..0.15).contains(&d), "nudged {d} m");
+                }
                 ChangeLevel::Removal => {
                     let [c] = &level.changes[..] else {
                         panic!("one object goes")
@@ -140,7 +149,7 @@ fn a_small_recording_in_memory() -> Result<(), SimError> {
     };
     let rec = record::record(2, &cfg, NoiseSelection::all(), false)?;
     assert_eq!(rec.scan.len(), 24);
-    assert_eq!(rec.levels.len(), 4);
+    assert_eq!(rec.levels.len(), 5);
     for f in rec
         .scan
         .iter()
