@@ -258,39 +258,57 @@ pub fn update_map(
 }
 
 /// The smallest share, over the three axes, of an object's extent that its voxels outside
-/// `gone` keep (1 when nothing goes, 0 when nothing remains). Extents run from the 5th to the
-/// 95th percentile of the voxel coordinates, so that a few stray voxels at the old place (the
-/// odd one no view saw) do not stand for the whole object.
+/// `gone` keep (1 when nothing goes, 0 when nothing remains). Extents are those of the largest
+/// 26-connected piece, so that a few stray voxels at the old place (the odd one no view saw)
+/// do not stand for the whole object.
 fn extent_kept(object: &MapObject, gone: &BTreeSet<VoxelKey>) -> Real {
     if gone.is_empty() {
         return 1.0;
     }
-    let span = |mut v: Vec<i32>| -> Option<Real> {
-        if v.is_empty() {
-            return None;
-        }
-        v.sort_unstable();
-        let at = |q: Real| v[((v.len() - 1) as Real * q).round() as usize];
-        Some((at(0.95) - at(0.05) + 1) as Real)
+    let Some(before) = largest_piece_span(object.voxels.keys().copied()) else {
+        return 1.0;
+    };
+    let Some(kept) =
+        largest_piece_span(object.voxels.keys().filter(|k| !gone.contains(*k)).copied())
+    else {
+        return 0.0;
     };
     (0..3)
-        .map(|a| {
-            let before = span(object.voxels.keys().map(|k| k[a]).collect());
-            let kept = span(
-                object
-                    .voxels
-                    .keys()
-                    .filter(|k| !gone.contains(*k))
-                    .map(|k| k[a])
-                    .collect(),
-            );
-            match (before, kept) {
-                (Some(b), Some(k)) => k / b,
-                (Some(_), None) => 0.0,
-                _ => 1.0,
-            }
-        })
+        .map(|a| kept[a] as Real / before[a].max(1) as Real)
         .fold(1.0, Real::min)
+}
+
+/// The extent in voxels, per axis, of the largest 26-connected piece of `keys`.
+fn largest_piece_span(keys: impl Iterator<Item = VoxelKey>) -> Option<[i32; 3]> {
+    // Ordered, so that a tie between two pieces is decided the same way every run.
+    let mut left: BTreeSet<VoxelKey> = keys.collect();
+    let mut best: Option<(usize, [i32; 3])> = None;
+    while let Some(seed) = left.pop_first() {
+        let (mut lo, mut hi, mut n) = (seed, seed, 0usize);
+        let mut stack = vec![seed];
+        while let Some(k) = stack.pop() {
+            n += 1;
+            for a in 0..3 {
+                lo[a] = lo[a].min(k[a]);
+                hi[a] = hi[a].max(k[a]);
+            }
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        let nb = [k[0] + dx, k[1] + dy, k[2] + dz];
+                        if left.remove(&nb) {
+                            stack.push(nb);
+                        }
+                    }
+                }
+            }
+        }
+        let span = [hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1];
+        if best.is_none_or(|(m, _)| n > m) {
+            best = Some((n, span));
+        }
+    }
+    best.map(|(_, span)| span)
 }
 
 /// What [`follow_parts`] reads of the update.

@@ -667,7 +667,36 @@ fn a_flat_object_moved_a_few_centimetres_leaves_no_copy_behind() -> Result<(), U
             c.y
         );
         assert_eq!(phones[0].id, 2, "the phone keeps its id: {report:?}");
+        let behind = phones[0]
+            .voxels
+            .keys()
+            .filter(|k| k[1] < -20 + shift_cm - 2)
+            .count();
+        assert_eq!(
+            behind, 0,
+            "moved {shift_cm} cm: voxels left at the old place: {report:?}"
+        );
     }
+    // The paper's 50 % rule alone keeps a strip at the old place, which the new detection
+    // joins: one phone, its voxels reaching back to where it was.
+    let mut fifty = Config::default();
+    fifty.update.remove_min_extent_share = 0.0;
+    let (map, graph) = map_of(&[table(), phone_at(170, -20)]);
+    let now = [table(), phone_at(170, -15)];
+    let cam = camera();
+    let images: Vec<_> = (0..3)
+        .map(|i| noisy(render(&now, 0.0), 10 + i, 0.004))
+        .collect();
+    let (next, _, report) =
+        update_map(&map, &graph, &frames_of(&images, &cam, 0.0), &fifty, false)?;
+    let stale = next
+        .objects
+        .get(&2)
+        .map_or(0, |o| o.voxels.keys().filter(|k| k[1] < -17).count());
+    assert!(
+        stale > 0,
+        "voxels left at the old place: {stale}, {report:?}"
+    );
     Ok(())
 }
 
