@@ -10,7 +10,7 @@
 //! has a mask of the object's class over it. One view that covers it keeps it (a detector that
 //! misses an object now and then must not erase it).
 
-use super::object::MapObject;
+use super::object::{MapObject, key_centre};
 use super::obsolete::{Verdict, View, judge};
 use crate::config::UpdateConfig;
 use crate::geometry::math::{Iso3, Point3, Real};
@@ -52,11 +52,7 @@ pub fn find_absent<'o>(
             .collect();
         let mut gone = BTreeSet::new();
         for (key, voxel) in &object.voxels {
-            let centre = Point3::new(
-                key[0] as Real * voxel_size,
-                key[1] as Real * voxel_size,
-                key[2] as Real * voxel_size,
-            );
+            let centre = key_centre(key, voxel_size);
             let (mut missing, mut covered) = (0u32, 0u32);
             for (i, view) in views.iter().enumerate() {
                 if detections.get(i).is_none_or(|d| d.is_empty()) {

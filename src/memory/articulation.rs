@@ -12,6 +12,7 @@
 //! answer; the articulated model does, and each hypothesis is scored by how much of the moved
 //! old front lands on the newly seen surface.
 
+use super::object::key_centre as centre;
 use crate::config::UpdateConfig;
 use crate::geometry::math::{Point3, Real};
 use crate::geometry::voxel::VoxelKey;
@@ -62,10 +63,6 @@ pub struct MotionFit {
     pub support: Real,
     /// The front's horizontal normal before the motion (unit x, y; either sign).
     pub normal: [Real; 2],
-}
-
-fn centre(k: &VoxelKey, s: Real) -> Point3 {
-    Point3::new(k[0] as Real * s, k[1] as Real * s, k[2] as Real * s)
 }
 
 fn key_of(p: &Point3, s: Real) -> VoxelKey {
