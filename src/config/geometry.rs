@@ -107,6 +107,11 @@ pub struct DbscanConfig {
     pub attach_large_share: f32,
     /// See `attach_large_share`, metres.
     pub attach_large_distance_m: f32,
+    /// Lower bound on eps when an object's fused voxels are denoised (not one detection's
+    /// points), metres (0 = none). Not DovSG: the fused voxels hold faces seen head-on (every
+    /// 1 cm voxel filled) and tops seen at a grazing angle (every 2nd-3rd), and the 95th
+    /// percentile, set by the dense faces, called a cabinet's whole top noise.
+    pub fused_min_eps_m: f32,
 }
 
 impl Default for DbscanConfig {
@@ -121,6 +126,7 @@ impl Default for DbscanConfig {
             attach_distance_m: 0.05,
             attach_large_share: 0.2,
             attach_large_distance_m: 0.35,
+            fused_min_eps_m: 0.03,
         }
     }
 }
@@ -149,6 +155,16 @@ impl DbscanConfig {
             0.0,
             2.0,
         )?;
+        in_range("dbscan.fused_min_eps_m", self.fused_min_eps_m, 0.0, 1.0)?;
+        if self.fused_min_eps_m > self.eps_max_m {
+            return Err(invalid(
+                "dbscan.fused_min_eps_m",
+                format!(
+                    "{} must not exceed dbscan.eps_max_m ({})",
+                    self.fused_min_eps_m, self.eps_max_m
+                ),
+            ));
+        }
         Ok(())
     }
 }

@@ -10,8 +10,14 @@ use std::path::PathBuf;
 pub struct DetectionConfig {
     /// Smallest mask kept, pixels (DovSG: 25).
     pub min_mask_area_px: u32,
-    /// Largest mask kept, as a fraction of the image area (DovSG: 0.3).
+    /// Largest mask kept on its 2D area alone, as a fraction of the image area (DovSG: 0.3).
     pub max_mask_area_fraction: f32,
+    /// A mask larger than `max_mask_area_fraction` is still kept when its depth points span at
+    /// most this many metres on every camera axis (5-95 % of the points), metres; 0 drops every
+    /// large mask as DovSG does. DovSG's 0.3 x image was tuned for its own camera distance: a
+    /// shelf or cabinet seen from 0.6 m fills the image and is still furniture-sized, while a
+    /// mislabelled wall or floor spans the room.
+    pub large_mask_max_extent_m: f32,
     /// Lowest detector score kept (DovSG: 0.25).
     pub min_confidence: f32,
     /// Box j counts as inside box i when area(i ∩ j) / area(j) exceeds this (DovSG th1: 0.8).
@@ -25,6 +31,7 @@ impl Default for DetectionConfig {
         Self {
             min_mask_area_px: 25,
             max_mask_area_fraction: 0.3,
+            large_mask_max_extent_m: 2.5,
             min_confidence: 0.25,
             contained_min_inside_ratio: 0.8,
             contained_max_container_ratio: 0.7,
@@ -46,6 +53,12 @@ impl DetectionConfig {
                 format!("{} must be in (0, 1]", self.max_mask_area_fraction),
             ));
         }
+        in_range(
+            "detection.large_mask_max_extent_m",
+            self.large_mask_max_extent_m as f64,
+            0.0,
+            100.0,
+        )?;
         in_range(
             "detection.min_confidence",
             self.min_confidence as f64,

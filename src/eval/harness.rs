@@ -141,6 +141,33 @@ pub fn score_memory(
         objects: score_objects(&doc, truth, &matching),
         graph: score_graph(&doc, truth, &matching),
     };
+    // Why a true object went unmatched: where the scorer looked, and the nearest mapped object
+    // of its class (`--log debug`).
+    for t in truth
+        .expected()
+        .iter()
+        .filter(|t| matching.missed.contains(&t.id))
+    {
+        let at = truth.centroid(t);
+        let nearest = doc
+            .objects
+            .iter()
+            .filter(|m| m.class == t.class)
+            .map(|m| {
+                let d = (0..3)
+                    .map(|a| (m.centroid[a] - at[a]).powi(2))
+                    .sum::<Real>();
+                (d.sqrt(), m.id, m.centroid)
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        tracing::debug!(
+            true_id = t.id,
+            class = %t.class,
+            observed_centroid = ?at,
+            nearest = ?nearest,
+            "missed"
+        );
+    }
     Ok((doc, matching, scores))
 }
 

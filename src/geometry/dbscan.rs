@@ -208,6 +208,15 @@ pub struct Denoised {
 /// `eps_max_m`), DBSCAN with `min_points`, then keep the largest cluster, or every point if it
 /// has fewer than `keep_all_below_points`. Non-finite points are never kept.
 pub fn denoise(points: &[Point3], config: &DbscanConfig) -> Result<Denoised, GeometryError> {
+    denoise_with_min_eps(points, config, 0.0)
+}
+
+/// [`denoise`] with eps at least `min_eps_m` (`dbscan.fused_min_eps_m` for fused objects).
+pub fn denoise_with_min_eps(
+    points: &[Point3],
+    config: &DbscanConfig,
+    min_eps_m: f64,
+) -> Result<Denoised, GeometryError> {
     super::check_at_least("dbscan.min_points", config.min_points, 1)?;
     super::check_positive("dbscan.eps_max_m", config.eps_max_m as f64)?;
     let finite: Vec<usize> = (0..points.len())
@@ -228,7 +237,10 @@ pub fn denoise(points: &[Point3], config: &DbscanConfig) -> Result<Denoised, Geo
         });
     };
     // Coincident points give eps 0; a nanometre still joins them.
-    let eps = eps.min(config.eps_max_m as f64).max(MIN_EPS_M);
+    let eps = eps
+        .max(min_eps_m)
+        .min(config.eps_max_m as f64)
+        .max(MIN_EPS_M);
     let clustering = dbscan_with_tree(&tree, eps, config.min_points)?;
     match clustering.largest() {
         Some((label, size)) if size >= config.keep_all_below_points => {

@@ -14,7 +14,9 @@ use crate::memory::graph_json::SceneGraphJson;
 use crate::memory::mapping::{KeyframeInput, MapBuilder, MappingStats};
 use crate::memory::scene_graph::SceneGraph;
 use crate::perception::labels::{LabelCounts, detections_from_labels};
-use crate::perception::{Detection, FilterReport, TextEmbedder, embed_detections, filter_frame};
+use crate::perception::{
+    DepthView, Detection, FilterReport, TextEmbedder, embed_detections, filter_frame,
+};
 use crate::store::keyframes::KeyframeWriter;
 use crate::store::{KeyframeRecord, Store, VersionKind};
 use serde::Serialize;
@@ -40,6 +42,8 @@ pub struct FilterTotals {
     pub input: usize,
     pub too_small: usize,
     pub too_large: usize,
+    /// Over the 2D area limit but kept: furniture-sized in 3D.
+    pub large_kept_by_extent: usize,
     pub low_confidence: usize,
     pub masks_trimmed: usize,
     pub emptied_by_subtraction: usize,
@@ -52,6 +56,7 @@ impl FilterTotals {
         self.input += r.input;
         self.too_small += r.too_small;
         self.too_large += r.too_large;
+        self.large_kept_by_extent += r.large_kept_by_extent;
         self.low_confidence += r.low_confidence;
         self.masks_trimmed += r.masks_trimmed;
         self.emptied_by_subtraction += r.emptied_by_subtraction;
@@ -101,6 +106,10 @@ impl super::Report for BuildReport {
             "  dropped by the 2D filters: {} too small, {} too large, {} low confidence, {} emptied by mask subtraction\n",
             f.too_small, f.too_large, f.low_confidence, f.emptied_by_subtraction
         );
+        out += &format!(
+            "  kept although over the area limit (furniture-sized in 3D): {}\n",
+            f.large_kept_by_extent
+        );
         match &self.floor {
             Some(fl) => {
                 out += &format!(
@@ -143,8 +152,19 @@ pub fn perceive(
         return Ok(Vec::new());
     };
     let raw = detections_from_labels(fd, frame.rgb.width, frame.rgb.height, labels);
-    let (mut kept, report) =
-        filter_frame(raw, frame.rgb.width, frame.rgb.height, &config.detection);
+    let depth = DepthView {
+        depth: &frame.depth_m,
+        camera: &frame.camera,
+        min_m: config.camera.depth_min_m,
+        max_m: config.camera.depth_max_m,
+    };
+    let (mut kept, report) = filter_frame(
+        raw,
+        frame.rgb.width,
+        frame.rgb.height,
+        &config.detection,
+        Some(&depth),
+    );
     filters.add(&report);
     let embedded = embed_detections(
         &frame.rgb,

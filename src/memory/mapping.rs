@@ -10,7 +10,7 @@ use crate::config::Config;
 use crate::geometry::GeometryError;
 use crate::geometry::camera::Pinhole;
 use crate::geometry::cloud::PointCloud;
-use crate::geometry::dbscan::denoise;
+use crate::geometry::dbscan::{denoise, denoise_with_min_eps};
 use crate::geometry::image::{DepthImage, RgbImage};
 use crate::geometry::math::{Iso3, Point3, Real};
 use crate::geometry::voxel::{add_voxel, voxel_downsample, voxel_key};
@@ -233,7 +233,11 @@ impl<'c> MapBuilder<'c> {
             // and an object nobody added to since is as clean as it was.
             let keys: Vec<_> = obj.voxels.keys().copied().collect();
             let centres: Vec<Point3> = obj.centres(s).collect();
-            let kept = denoise(&centres, &self.config.dbscan)?;
+            let kept = denoise_with_min_eps(
+                &centres,
+                &self.config.dbscan,
+                self.config.dbscan.fused_min_eps_m as f64,
+            )?;
             if kept.kept.len() < keys.len() {
                 self.stats.denoised_voxels_removed += keys.len() - kept.kept.len();
                 self.touched.insert(obj.id);

@@ -2,8 +2,53 @@
 //! subtraction, each counting what it dropped or trimmed so a run can report why objects
 //! vanished.
 
-use super::detection::Detection;
+use super::detection::{Detection, Mask};
 use crate::config::DetectionConfig;
+use crate::geometry::camera::Pinhole;
+use crate::geometry::image::DepthImage;
+use crate::geometry::math::Real;
+
+/// The frame's depth, for the filters that judge a mask by its 3D size.
+#[derive(Clone, Copy, Debug)]
+pub struct DepthView<'a> {
+    pub depth: &'a DepthImage,
+    pub camera: &'a Pinhole,
+    /// Depth outside `[min_m, max_m]` is ignored (`camera.depth_min_m` / `depth_max_m`).
+    pub min_m: Real,
+    pub max_m: Real,
+}
+
+/// Every `MASK_EXTENT_STRIDE`-th mask pixel is back-projected to size a large mask: a mask
+/// over the area limit has tens of thousands of pixels, a few thousand give its extent.
+const MASK_EXTENT_STRIDE: usize = 7;
+
+/// The 3D size of a mask: the largest 5-95 % span of its depth points over the three camera
+/// axes, metres (robust to the few pixels that bleed onto the background). `None` when fewer
+/// than 20 of the sampled pixels have valid depth.
+pub fn mask_extent_m(mask: &Mask, view: &DepthView<'_>) -> Option<Real> {
+    let mut axes: [Vec<Real>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+    for (u, v) in mask.pixels().step_by(MASK_EXTENT_STRIDE) {
+        let Some(z) = view.depth.get(u, v) else {
+            continue;
+        };
+        if z < view.min_m || z > view.max_m {
+            continue;
+        }
+        let p = view.camera.back_project(u as Real, v as Real, z);
+        for (a, c) in axes.iter_mut().zip([p.x, p.y, p.z]) {
+            a.push(c);
+        }
+    }
+    if axes[0].len() < 20 {
+        return None;
+    }
+    let span = |a: &mut Vec<Real>| {
+        a.sort_by(|x, y| x.total_cmp(y));
+        let n = a.len() - 1;
+        a[(n as Real * 0.95).round() as usize] - a[(n as Real * 0.05).round() as usize]
+    };
+    Some(axes.iter_mut().map(span).fold(0.0, Real::max))
+}
 
 /// What the filters did to one frame's detections.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -12,8 +57,11 @@ pub struct FilterReport {
     pub input: usize,
     /// Dropped: mask smaller than `detection.min_mask_area_px`.
     pub too_small: usize,
-    /// Dropped: mask larger than `detection.max_mask_area_fraction` of the image.
+    /// Dropped: mask larger than `detection.max_mask_area_fraction` of the image, and wider in
+    /// 3D than `detection.large_mask_max_extent_m` (or without depth to tell).
     pub too_large: usize,
+    /// Kept although larger than the area limit: furniture-sized in 3D.
+    pub large_kept_by_extent: usize,
     /// Dropped: score below `detection.min_confidence`.
     pub low_confidence: usize,
     /// Masks that lost pixels to a detection contained in them.
@@ -27,14 +75,19 @@ pub struct FilterReport {
 }
 
 /// Drops masks outside `[min_mask_area_px, max_mask_area_fraction * width * height]`
-/// (DovSG `filter_gsam2_obs`: the upper bound is on the mask area, not the box).
+/// (DovSG `filter_gsam2_obs`: the upper bound is on the mask area, not the box), except that a
+/// mask over the upper bound whose depth points span at most
+/// `large_mask_max_extent_m` (see [`mask_extent_m`]) is kept: the 2D bound stands for "too big
+/// to be an object" only at the camera distance DovSG tuned it for.
 pub fn filter_by_mask_area(
     detections: Vec<Detection>,
     image_width: u32,
     image_height: u32,
     config: &DetectionConfig,
+    depth: Option<&DepthView<'_>>,
     report: &mut FilterReport,
 ) -> Vec<Detection> {
+    let max_extent = config.large_mask_max_extent_m as Real;
     let image_area = image_width as f64 * image_height as f64;
     let max_area = config.max_mask_area_fraction as f64 * image_area;
     detections
@@ -45,8 +98,16 @@ pub fn filter_by_mask_area(
                 report.too_small += 1;
                 false
             } else if area as f64 > max_area {
-                report.too_large += 1;
-                false
+                let compact = max_extent > 0.0
+                    && depth
+                        .and_then(|view| mask_extent_m(&d.mask, view))
+                        .is_some_and(|e| e <= max_extent);
+                if compact {
+                    report.large_kept_by_extent += 1;
+                } else {
+                    report.too_large += 1;
+                }
+                compact
             } else {
                 true
             }
@@ -128,12 +189,20 @@ pub fn filter_frame(
     image_width: u32,
     image_height: u32,
     config: &DetectionConfig,
+    depth: Option<&DepthView<'_>>,
 ) -> (Vec<Detection>, FilterReport) {
     let mut report = FilterReport {
         input: detections.len(),
         ..FilterReport::default()
     };
-    let kept = filter_by_mask_area(detections, image_width, image_height, config, &mut report);
+    let kept = filter_by_mask_area(
+        detections,
+        image_width,
+        image_height,
+        config,
+        depth,
+        &mut report,
+    );
     let mut kept = filter_by_confidence(kept, config, &mut report);
     subtract_contained_masks(&mut kept, config, &mut report);
     let kept: Vec<_> = kept
@@ -171,10 +240,84 @@ mod tests {
             rect_det("d", 0.9, 0, 0, 61, 50), // 3050: too large
         ];
         let mut r = FilterReport::default();
-        let kept = filter_by_mask_area(dets, 100, 100, &cfg, &mut r);
+        let kept = filter_by_mask_area(dets, 100, 100, &cfg, None, &mut r);
         let names: Vec<_> = kept.iter().map(|d| d.class_name.as_str()).collect();
         assert_eq!(names, ["a", "c"]);
         assert_eq!((r.too_small, r.too_large), (1, 1));
+    }
+
+    /// A 100x100 camera with f = 100 px: at depth z a pixel is z / 100 m wide.
+    fn view<'a>(depth: &'a DepthImage, camera: &'a Pinhole) -> DepthView<'a> {
+        DepthView {
+            depth,
+            camera,
+            min_m: 0.1,
+            max_m: 6.0,
+        }
+    }
+
+    #[test]
+    fn a_large_mask_is_kept_only_when_it_is_furniture_sized_in_3d() {
+        let cfg = DetectionConfig::default(); // 0.3 x image, 2.5 m
+        let camera = Pinhole {
+            fx: 100.0,
+            fy: 100.0,
+            cx: 50.0,
+            cy: 50.0,
+            width: 100,
+            height: 100,
+        };
+        // 60 x 60 px = 0.36 of the image: over the 2D limit in both cases.
+        let at = |z: Real| {
+            let mut d = DepthImage::new(100, 100);
+            d.data.iter_mut().for_each(|x| *x = z);
+            d
+        };
+        // At 1 m the mask spans 0.6 m (a cabinet seen close up): kept.
+        let near = at(1.0);
+        let mut r = FilterReport::default();
+        let kept = filter_by_mask_area(
+            vec![rect_det("cabinet", 0.9, 20, 20, 60, 60)],
+            100,
+            100,
+            &cfg,
+            Some(&view(&near, &camera)),
+            &mut r,
+        );
+        assert_eq!(kept.len(), 1);
+        assert_eq!((r.too_large, r.large_kept_by_extent), (0, 1));
+        let e = mask_extent_m(&kept[0].mask, &view(&near, &camera)).expect("depth");
+        assert!((e - 0.54).abs() < 0.03, "5-95 % of 0.6 m: {e}");
+        // At 5 m the same mask spans 3 m (a wall called a cabinet): dropped.
+        let far = at(5.0);
+        let mut r = FilterReport::default();
+        let kept = filter_by_mask_area(
+            vec![rect_det("cabinet", 0.9, 20, 20, 60, 60)],
+            100,
+            100,
+            &cfg,
+            Some(&view(&far, &camera)),
+            &mut r,
+        );
+        assert!(kept.is_empty());
+        assert_eq!((r.too_large, r.large_kept_by_extent), (1, 0));
+        // No depth under the mask, or the rule off (0 m, DovSG): dropped.
+        for (depth, max) in [(DepthImage::new(100, 100), 2.5), (near.clone(), 0.0)] {
+            let cfg = DetectionConfig {
+                large_mask_max_extent_m: max,
+                ..DetectionConfig::default()
+            };
+            let mut r = FilterReport::default();
+            let kept = filter_by_mask_area(
+                vec![rect_det("cabinet", 0.9, 20, 20, 60, 60)],
+                100,
+                100,
+                &cfg,
+                Some(&view(&depth, &camera)),
+                &mut r,
+            );
+            assert!(kept.is_empty() && r.too_large == 1);
+        }
     }
 
     #[test]
@@ -256,7 +399,7 @@ mod tests {
             rect_det("ghost", 0.1, 60, 60, 10, 10),
             rect_det("mug", 0.6, 70, 10, 10, 12),
         ];
-        let (kept, r) = filter_frame(dets, 100, 100, &cfg);
+        let (kept, r) = filter_frame(dets, 100, 100, &cfg, None);
         let names: Vec<_> = kept.iter().map(|d| d.class_name.as_str()).collect();
         assert_eq!(names, ["sticker", "mug"]);
         assert_eq!(
@@ -265,6 +408,7 @@ mod tests {
                 input: 6,
                 too_small: 1,
                 too_large: 1,
+                large_kept_by_extent: 0,
                 low_confidence: 1,
                 masks_trimmed: 1,
                 pixels_subtracted: 25,
@@ -276,7 +420,7 @@ mod tests {
 
     #[test]
     fn empty_frame() {
-        let (kept, r) = filter_frame(Vec::new(), 640, 480, &DetectionConfig::default());
+        let (kept, r) = filter_frame(Vec::new(), 640, 480, &DetectionConfig::default(), None);
         assert!(kept.is_empty());
         assert_eq!(r, FilterReport::default());
     }

@@ -24,7 +24,8 @@ mod text;
 pub use detection::{BoxDetection, BoxPx, Detection, Mask};
 pub use embed::{EmbedReport, ImageCrop, crop_box, detect_frame, embed_detections, fuse_features};
 pub use filter::{
-    FilterReport, filter_by_confidence, filter_by_mask_area, filter_frame, subtract_contained_masks,
+    DepthView, FilterReport, filter_by_confidence, filter_by_mask_area, filter_frame,
+    mask_extent_m, subtract_contained_masks,
 };
 pub use histogram::HistogramEmbedder;
 pub use minilm::{MiniLmEmbedder, resolve_model_dir};

@@ -143,8 +143,8 @@ fn memory_digest(memory: &Path) -> String {
 /// path as given.
 #[test]
 fn memory_matches_the_digest_made_before_the_layout_move() {
-    const BUILD: &str = "memory.sqlite:2306048:ae151d74 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:11279:179674fc";
-    const UPDATE: &str = "memory.sqlite:4079616:825707b2 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:13895:f0f4cbde";
+    const BUILD: &str = "memory.sqlite:3325952:fddd9aa4 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:12220:6d0b50cd";
+    const UPDATE: &str = "memory.sqlite:5369856:8bb887bd keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:14392:9b02602a";
     let homes_dir = homes().0.path();
     let home = homes()
         .1

@@ -8,8 +8,8 @@ use dovsg::eval::navigation::TrueGeometry;
 use dovsg::sim::scene::Scene;
 use std::path::Path;
 
-/// A piece of furniture the memory holds.
-fn furniture_class(memory: &Path) -> String {
+/// The pieces of furniture the memory holds, in a fixed order of classes.
+fn furniture_classes(memory: &Path) -> Vec<String> {
     let graph = dovsg(&["graph", "--memory", s(memory), "--json"]);
     let graph: serde_json::Value = serde_json::from_slice(&graph.stdout).expect("graph JSON");
     let classes: Vec<&str> = graph["objects"]
@@ -18,11 +18,13 @@ fn furniture_class(memory: &Path) -> String {
         .iter()
         .filter_map(|o| o["class"].as_str())
         .collect();
-    ["table", "cabinet", "shelf", "chair"]
+    let found: Vec<String> = ["table", "cabinet", "shelf", "chair"]
         .into_iter()
-        .find(|c| classes.contains(c))
-        .expect("furniture in the memory")
-        .to_string()
+        .filter(|c| classes.contains(c))
+        .map(str::to_string)
+        .collect();
+    assert!(!found.is_empty(), "no furniture in the memory: {classes:?}");
+    found
 }
 
 fn pose(v: &serde_json::Value) -> [f64; 3] {
@@ -36,28 +38,39 @@ fn navigates_to_a_class_clear_of_the_true_geometry() {
     let (dir, out, memory) = home();
     let scene = Scene::from_json(&std::fs::read_to_string(out.join("scene.json")).expect("read"))
         .expect("scene");
-    let class = furniture_class(memory);
-    let class = class.as_str();
     let png = dir.path().join("nav.png");
-    let to = format!("the {class}");
-    let run = dovsg(&[
-        "navigate",
-        "--memory",
-        s(memory),
-        "--to",
-        &to,
-        "--json",
-        "--png",
-        s(&png),
-    ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let r: serde_json::Value = serde_json::from_slice(&run.stdout).expect("one JSON document");
-    assert_eq!(r["target"]["class"], class);
-    assert!(r["target"]["id"].as_u64().is_some(), "{r}");
+    // The default start is the last scan pose, which may already be beside the nearest piece
+    // of a class (a path of one pose, nothing to check): take the first class it must drive to.
+    let mut chosen = None;
+    for class in furniture_classes(memory) {
+        let to = format!("the {class}");
+        let run = dovsg(&[
+            "navigate",
+            "--memory",
+            s(memory),
+            "--to",
+            &to,
+            "--json",
+            "--png",
+            s(&png),
+        ]);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let r: serde_json::Value = serde_json::from_slice(&run.stdout).expect("one JSON document");
+        assert_eq!(r["target"]["class"], class.as_str());
+        assert!(r["target"]["id"].as_u64().is_some(), "{r}");
+        let steps = r["path"].as_array().map_or(0, Vec::len);
+        assert!(steps >= 1, "{r}");
+        if steps >= 2 {
+            chosen = Some((class, r));
+            break;
+        }
+    }
+    let (class, r) = chosen.expect("some furniture class needs a drive from the last scan pose");
+    let class = class.as_str();
     let goal = pose(&r["goal"]);
     let path: Vec<[f64; 3]> = r["path"]
         .as_array()
@@ -136,7 +149,7 @@ fn unknown_classes_and_bad_starts_fail_plainly() {
     assert!(err.contains("no object of class \"unicorn\""), "{err}");
     assert!(err.contains("classes: "), "{err}");
     // A start outside the map: a typed planning failure, exit 1.
-    let class = furniture_class(memory);
+    let class = furniture_classes(memory).remove(0);
     let run = dovsg(&[
         "navigate",
         "--memory",
