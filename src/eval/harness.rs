@@ -153,12 +153,7 @@ pub fn score_memory(
             .objects
             .iter()
             .filter(|m| m.class == t.class)
-            .map(|m| {
-                let d = (0..3)
-                    .map(|a| (m.centroid[a] - at[a]).powi(2))
-                    .sum::<Real>();
-                (d.sqrt(), m.id, m.centroid)
-            })
+            .map(|m| (crate::eval::score::dist(&m.centroid, &at), m.id, m.centroid))
             .min_by(|a, b| a.0.total_cmp(&b.0));
         tracing::debug!(
             true_id = t.id,

@@ -132,7 +132,8 @@ pub struct Matching {
     pub distances: BTreeMap<u32, Real>,
 }
 
-fn dist(a: &[Real; 3], b: &[Real; 3]) -> Real {
+/// Euclidean distance of two centroids, metres.
+pub(crate) fn dist(a: &[Real; 3], b: &[Real; 3]) -> Real {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 

@@ -273,32 +273,28 @@ mod tests {
             d.data.iter_mut().for_each(|x| *x = z);
             d
         };
+        // The 60 x 60 px cabinet mask through the area filter over `depth`.
+        let filter = |depth: &DepthImage, cfg: &DetectionConfig| {
+            let mut r = FilterReport::default();
+            let kept = filter_by_mask_area(
+                vec![rect_det("cabinet", 0.9, 20, 20, 60, 60)],
+                100,
+                100,
+                cfg,
+                Some(&view(depth, &camera)),
+                &mut r,
+            );
+            (kept, r)
+        };
         // At 1 m the mask spans 0.6 m (a cabinet seen close up): kept.
         let near = at(1.0);
-        let mut r = FilterReport::default();
-        let kept = filter_by_mask_area(
-            vec![rect_det("cabinet", 0.9, 20, 20, 60, 60)],
-            100,
-            100,
-            &cfg,
-            Some(&view(&near, &camera)),
-            &mut r,
-        );
+        let (kept, r) = filter(&near, &cfg);
         assert_eq!(kept.len(), 1);
         assert_eq!((r.too_large, r.large_kept_by_extent), (0, 1));
         let e = mask_extent_m(&kept[0].mask, &view(&near, &camera)).expect("depth");
         assert!((e - 0.54).abs() < 0.03, "5-95 % of 0.6 m: {e}");
         // At 5 m the same mask spans 3 m (a wall called a cabinet): dropped.
-        let far = at(5.0);
-        let mut r = FilterReport::default();
-        let kept = filter_by_mask_area(
-            vec![rect_det("cabinet", 0.9, 20, 20, 60, 60)],
-            100,
-            100,
-            &cfg,
-            Some(&view(&far, &camera)),
-            &mut r,
-        );
+        let (kept, r) = filter(&at(5.0), &cfg);
         assert!(kept.is_empty());
         assert_eq!((r.too_large, r.large_kept_by_extent), (1, 0));
         // No depth under the mask, or the rule off (0 m, DovSG): dropped.
@@ -307,15 +303,7 @@ mod tests {
                 large_mask_max_extent_m: max,
                 ..DetectionConfig::default()
             };
-            let mut r = FilterReport::default();
-            let kept = filter_by_mask_area(
-                vec![rect_det("cabinet", 0.9, 20, 20, 60, 60)],
-                100,
-                100,
-                &cfg,
-                Some(&view(&depth, &camera)),
-                &mut r,
-            );
+            let (kept, r) = filter(&depth, &cfg);
             assert!(kept.is_empty() && r.too_large == 1);
         }
     }
