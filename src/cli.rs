@@ -144,6 +144,10 @@ pub enum Command {
     /// object of the class named by --to nearest the start; phrase grounding (`locate`) comes
     /// with the planning work.
     Navigate(NavigateArgs),
+    /// The simulated base of a synthetic home as a ROS 2 node speaking the ranger_ros2
+    /// driver's topics (/cmd_vel in; /odom and /tf out) plus its true pose on a ground-truth
+    /// topic, until SIGINT or SIGTERM; then prints where it stopped. Arm and cameras: not yet.
+    SimRobot(SimRobotArgs),
     /// Forward and inverse kinematics of the xArm6 (poses in `link_base`).
     #[command(subcommand)]
     Arm(ArmCommand),
@@ -433,6 +437,31 @@ pub struct NavigateArgs {
     /// Also draw the grid, inflated obstacles, labelled objects, the path and the goal here.
     #[arg(long, value_name = "FILE")]
     pub png: Option<PathBuf>,
+    /// Then drive the base over ROS 2: publish /map and /dovsg/path, follow the path from
+    /// /odom to /cmd_vel, stop at the goal (domain: config `ros.domain_id` or ROS_DOMAIN_ID).
+    /// The base is taken to start at --from (or the default start).
+    #[arg(long)]
+    pub drive: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct SimRobotArgs {
+    /// Seed of the home (as in `dovsg synth`).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// True start pose X,Y[,YAW] in the map frame; default: the floor pose of the last camera
+    /// of the home's scan (config `sim.scan_frames` frames).
+    #[arg(long, value_parser = pose2, allow_hyphen_values = true)]
+    pub start: Option<dovsg::navigation::Pose2>,
+    /// Scale of the odometry drift (0 = exact odometry, 1 = the simulator's default).
+    #[arg(long, default_value_t = 1.0)]
+    pub odom_noise: f64,
+    /// Topic of the true pose (nav_msgs/Odometry in the map frame).
+    #[arg(long, default_value = dovsg::jobs::sim_robot::DEFAULT_TRUTH_TOPIC)]
+    pub truth_topic: String,
+    /// Print one JSON document when it stops.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args, Debug)]

@@ -3,7 +3,7 @@
 //!
 //! Modules mirror the pipeline of `DESIGN.md`: pure algorithm cores (`geometry`, `memory`,
 //! `navigation`, `manipulation`, `planning::grounding`)
-//! and adapters at the edge (`bag`, `ros`, `perception` backends, `store`, `sim`). Frames
+//! and adapters at the edge (`bag`, `ros`, `robot` (hardware behind traits), `perception` backends, `store`, `sim`). Frames
 //! enter through `input`; `jobs` holds the work of each CLI command and `eval` the evaluation
 //! harness. The binary (`main.rs`) only parses the command line and calls into `jobs`.
 
@@ -20,6 +20,7 @@ pub mod msg;
 pub mod navigation;
 pub mod perception;
 pub mod planning;
+pub mod robot;
 pub mod ros;
 pub mod sim;
 pub mod store;

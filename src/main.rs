@@ -50,6 +50,19 @@ fn main() -> ExitCode {
     }
 }
 
+/// A flag that SIGINT and SIGTERM raise, for the commands that drive something and must stop
+/// it before they exit. A second SIGINT exits at once (for a loop that no longer looks).
+fn stop_on_signals() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>, Failure> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for signal in [SIGINT, SIGTERM] {
+        signal_hook::flag::register_conditional_shutdown(signal, 1, flag.clone())
+            .and_then(|_| signal_hook::flag::register(signal, flag.clone()))
+            .context("cannot install the SIGINT/SIGTERM handlers")?;
+    }
+    Ok(flag)
+}
+
 fn init_logging(level: &str) {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env()
@@ -228,12 +241,38 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 to: args.to.clone(),
                 from: args.from,
                 png: args.png.clone(),
+                drive: args.drive,
+                cancel: if args.drive {
+                    stop_on_signals()?
+                } else {
+                    Default::default()
+                },
             };
             let context = format!("navigate in {}", args.memory.display());
             emit(
                 jobs::navigate::navigate(&config()?, &opts),
                 args.json,
                 &context,
+            )
+        }
+        Command::SimRobot(args) => {
+            if !(args.odom_noise.is_finite() && args.odom_noise >= 0.0) {
+                return Err(Failure::Input(anyhow::anyhow!(
+                    "--odom-noise {}: expected a finite number >= 0",
+                    args.odom_noise
+                )));
+            }
+            let job = jobs::sim_robot::SimRobotJob {
+                seed: args.seed,
+                start: args.start,
+                odom_noise: args.odom_noise,
+                truth_topic: args.truth_topic.clone(),
+            };
+            let stop = stop_on_signals()?;
+            emit(
+                jobs::sim_robot::sim_robot(&config()?, &job, &stop),
+                args.json,
+                "sim-robot",
             )
         }
         Command::Arm(ArmCommand::Fk(args)) => {

@@ -3,6 +3,31 @@
 use super::{ConfigError, in_range, invalid};
 use serde::{Deserialize, Serialize};
 
+/// The ROS 2 participant (DESIGN §9).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RosConfig {
+    /// DDS domain id of our nodes; `ROS_DOMAIN_ID`, when set, wins (as in every ROS 2 tool).
+    pub domain_id: u16,
+}
+
+impl RosConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        // The RTPS port formula leaves the 16-bit port range above 232 (`ros::MAX_DOMAIN_ID`).
+        if self.domain_id > crate::ros::MAX_DOMAIN_ID {
+            return Err(invalid(
+                "ros.domain_id",
+                format!(
+                    "{} is above {}, the largest domain id DDS ports allow",
+                    self.domain_id,
+                    crate::ros::MAX_DOMAIN_ID
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// ROS topic names (DESIGN §4; defaults match realsense-ros 4.55+ with
 /// `align_depth.enable:=true`, ranger_ros2 and xarm_ros2).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

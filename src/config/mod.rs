@@ -142,6 +142,7 @@ pub struct Config {
     pub association: AssociationConfig,
     pub scene_graph: SceneGraphConfig,
     pub update: UpdateConfig,
+    pub ros: RosConfig,
     pub topics: TopicsConfig,
     pub sync: SyncConfig,
     pub detection: DetectionConfig,
@@ -199,6 +200,7 @@ impl Config {
         self.association.validate()?;
         self.scene_graph.validate()?;
         self.update.validate()?;
+        self.ros.validate()?;
         self.topics.validate()?;
         self.sync.validate()?;
         self.detection.validate()?;

@@ -279,6 +279,12 @@ pub struct FollowerConfig {
     pub stuck_progress_m: f64,
     /// ... or the heading error shrank by this much, degrees.
     pub stuck_progress_deg: f64,
+    /// While driving, odometry older than this stops the base, seconds (the driver or the
+    /// link is gone; nav2's controller has the same guard as `transform_tolerance`).
+    pub odom_timeout_s: f64,
+    /// How long to wait for the first odometry before giving up, seconds (discovery of the
+    /// driver over DDS takes about 0.1 s; a driver that is not running never answers).
+    pub first_odom_timeout_s: f64,
 }
 
 impl Default for FollowerConfig {
@@ -306,6 +312,8 @@ impl Default for FollowerConfig {
             stuck_timeout_s: 10.0,
             stuck_progress_m: 0.05,
             stuck_progress_deg: 5.0,
+            odom_timeout_s: 0.5,
+            first_odom_timeout_s: 5.0,
         }
     }
 }
@@ -359,6 +367,19 @@ impl FollowerConfig {
         positive(&k("stuck_timeout_s"), self.stuck_timeout_s)?;
         positive(&k("stuck_progress_m"), self.stuck_progress_m)?;
         positive(&k("stuck_progress_deg"), self.stuck_progress_deg)?;
+        // At least two control periods, or a reading that is merely not yet due would stop it.
+        in_range(
+            &k("odom_timeout_s"),
+            self.odom_timeout_s,
+            2.0 / self.rate_hz,
+            10.0,
+        )?;
+        in_range(
+            &k("first_odom_timeout_s"),
+            self.first_odom_timeout_s,
+            0.1,
+            600.0,
+        )?;
         Ok(())
     }
 }

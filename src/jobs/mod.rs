@@ -14,6 +14,7 @@ pub mod models;
 pub mod navigate;
 pub mod plan;
 pub mod rollback;
+pub mod sim_robot;
 pub mod synth;
 pub mod update;
 
@@ -72,6 +73,8 @@ pub enum JobError {
     },
     #[error(transparent)]
     Navigate(#[from] navigate::NavigateError),
+    #[error(transparent)]
+    Robot(#[from] crate::robot::RobotError),
     #[error(transparent)]
     Arm(arm::ArmJobError),
     #[error(transparent)]
@@ -142,6 +145,11 @@ impl JobError {
             | JobError::Json { .. }
             | JobError::Read { .. } => false,
             JobError::Navigate(e) => e.is_input(),
+            JobError::Robot(e) => matches!(
+                e,
+                crate::robot::RobotError::NoStart { .. }
+                    | crate::robot::RobotError::Ros(crate::ros::RosError::DomainIdEnv { .. })
+            ),
             JobError::Arm(_) => false,
             JobError::Grasp(e) => e.is_bad_input(),
             // The text does not parse or the LLM is misconfigured: the input; the LLM failing

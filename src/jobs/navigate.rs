@@ -3,6 +3,7 @@
 //! grounding lands (the planning issue's `locate`), the object of a class nearest the start.
 
 mod picture;
+mod ros_drive;
 
 use super::{JobError, Report};
 use crate::bag::{BagFrames, BagReader};
@@ -16,9 +17,12 @@ use crate::store::Store;
 use crate::store::keyframes::KEYFRAMES_FILE;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 pub use picture::draw_png;
+pub use ros_drive::{DriveReport, drive_over_ros};
 
 /// What `navigate` is asked to do.
 #[derive(Clone, Debug)]
@@ -30,6 +34,11 @@ pub struct NavigateOptions {
     pub from: Option<Pose2>,
     /// Also draw the grid, objects, path and goal into this PNG.
     pub png: Option<PathBuf>,
+    /// Drive the base along the path over ROS 2 (`/odom` in, `/cmd_vel` out), publishing
+    /// `/map` and `/dovsg/path` first.
+    pub drive: bool,
+    /// Raised (by SIGINT or SIGTERM) to stop a drive: the base is stopped, the run fails.
+    pub cancel: Arc<AtomicBool>,
 }
 
 /// Why `navigate` failed.
@@ -42,6 +51,10 @@ pub enum NavigateError {
     // The reason is the source: the error chain prints it once.
     #[error("cannot plan")]
     Plan(#[from] NavError),
+    #[error("cannot drive")]
+    Drive(#[from] crate::navigation::DriveError),
+    #[error(transparent)]
+    Ros(#[from] crate::ros::RosError),
     #[error("cannot write {path}: {source}")]
     Png {
         path: PathBuf,
@@ -52,7 +65,11 @@ pub enum NavigateError {
 impl NavigateError {
     /// Errors of the input (exit 2) rather than of the run (exit 1).
     pub fn is_input(&self) -> bool {
-        matches!(self, NavigateError::NoStart { .. })
+        matches!(
+            self,
+            NavigateError::NoStart { .. }
+                | NavigateError::Ros(crate::ros::RosError::DomainIdEnv { .. })
+        )
     }
 }
 
@@ -71,6 +88,9 @@ pub struct NavigateReport {
     pub path: Vec<[f64; 3]>,
     pub length_m: f64,
     pub min_clearance_m: f64,
+    /// How the drive went, with `--drive`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drive: Option<DriveReport>,
 }
 
 impl Report for NavigateReport {
@@ -85,7 +105,12 @@ impl Report for NavigateReport {
             self.path.len(),
             self.length_m,
             self.min_clearance_m
-        )
+        ) + &self.drive.as_ref().map_or(String::new(), |d| {
+            format!(
+                "reached in {:.1} s, {:.2} m driven, {:.3} m / {:.1} deg from the goal\n",
+                d.time_s, d.travelled_m, d.goal_error_m, d.goal_error_deg
+            )
+        })
     }
 }
 
@@ -246,6 +271,8 @@ pub fn navigate(config: &Config, opts: &NavigateOptions) -> Result<NavigateRepor
     }
     // A start taken from the camera (not given) may sit inside the inflation of furniture the
     // camera passed close to: the base then starts from the nearest free cell within reach.
+    // The base itself is where it is: a drive starts from the unsnapped pose.
+    let base_at = start;
     let start = if opts.from.is_none() {
         nearest_free(&grid, start, DEFAULT_START_SNAP_M).unwrap_or(start)
     } else {
@@ -278,12 +305,24 @@ pub fn navigate(config: &Config, opts: &NavigateOptions) -> Result<NavigateRepor
         .get(&id)
         .map(|o| o.class.clone())
         .unwrap_or(class);
+    let drive = if opts.drive {
+        Some(drive_over_ros(
+            config,
+            &grid,
+            base_at,
+            &path.waypoints,
+            &opts.cancel,
+        )?)
+    } else {
+        None
+    };
     Ok(NavigateReport {
         target: TargetRef { id, class },
         goal: [goal.pose.x, goal.pose.y, goal.pose.yaw],
         path: path.waypoints.iter().map(|p| [p.x, p.y, p.yaw]).collect(),
         length_m: path.length_m,
         min_clearance_m: path.min_clearance_m,
+        drive,
     })
 }
 

@@ -29,6 +29,21 @@ pub fn pose_msg(p: &Pose2) -> Pose {
     }
 }
 
+/// The floor pose of a `geometry_msgs/Pose`: x, y and the yaw of its orientation (the heading
+/// of the rotated x axis, so a small roll or pitch does not disturb it). `None` when a value is
+/// not finite or the quaternion is (near) zero: such a pose says nothing.
+pub fn pose2_of_msg(p: &Pose) -> Option<Pose2> {
+    let q = &p.orientation;
+    let n2 = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w;
+    if !(p.position.x.is_finite() && p.position.y.is_finite() && n2.is_finite() && n2 > 1e-12) {
+        return None;
+    }
+    // Rotated x axis of the (unnormalised) quaternion, divided by its squared norm.
+    let fx = q.w * q.w + q.x * q.x - q.y * q.y - q.z * q.z;
+    let fy = 2.0 * (q.x * q.y + q.w * q.z);
+    Some(Pose2::new(p.position.x, p.position.y, fy.atan2(fx)))
+}
+
 /// `nav_msgs/OccupancyGrid` of the grid (0 free, 100 obstacle or, with `inflated`, blocked,
 /// -1 unknown), stamped `stamp_ns`; the origin is cell (0, 0)'s outer corner, unrotated.
 pub fn occupancy_grid_msg(grid: &NavGrid, inflated: bool, stamp_ns: u64) -> OccupancyGrid {
@@ -74,6 +89,26 @@ mod tests {
     use crate::config::NavigationConfig;
     use crate::navigation::{GridInput, NavError};
     use crate::sim::box_world::{Box3, BoxWorld};
+
+    #[test]
+    fn a_pose_message_gives_back_its_floor_pose() {
+        for yaw in [-3.1, -1.0, 0.0, 0.5, 2.0, 3.0] {
+            let p = Pose2::new(1.5, -0.25, yaw);
+            let back = pose2_of_msg(&pose_msg(&p));
+            assert!(back.is_some_and(|b| b.distance(&p) < 1e-12
+                && crate::navigation::wrap_angle(b.yaw - yaw).abs() < 1e-12));
+        }
+        let mut bad = pose_msg(&Pose2::new(0.0, 0.0, 0.0));
+        bad.orientation = Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 0.0,
+        };
+        assert_eq!(pose2_of_msg(&bad), None);
+        bad = pose_msg(&Pose2::new(f64::NAN, 0.0, 0.0));
+        assert_eq!(pose2_of_msg(&bad), None);
+    }
 
     #[test]
     fn grid_and_path_messages_keep_geometry_and_frame() -> Result<(), NavError> {

@@ -1,9 +1,11 @@
 //! Navigation for the holonomic base (DESIGN.md §5, issue 15): an occupancy grid built from the
 //! object memory, A* with a proximity cost, line-of-sight smoothing, goal selection beside an
-//! object and a path follower. Pure: plain data in, plain data out; f64 poses.
+//! object and a path follower. Pure: plain data in, plain data out; f64 poses. The one loop
+//! that touches a robot, [`drive`], sees it only through `robot::Base`.
 
 pub mod astar;
 pub mod distance;
+pub mod drive;
 mod error;
 pub mod follower;
 pub mod goal;
@@ -14,6 +16,7 @@ pub mod plan;
 pub mod smooth;
 
 pub use astar::{SearchLimits, astar};
+pub use drive::{DriveError, Driven, drive};
 pub use error::NavError;
 pub use follower::{Control, Follower};
 pub use goal::{Goal, select_goal};

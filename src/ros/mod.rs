@@ -41,6 +41,11 @@ pub const RUSTDDS_LOG_TARGET: &str = "rustdds";
 /// large sample such as a camera frame (DESIGN §9).
 pub const QUIET_RUSTDDS_DIRECTIVE: &str = "rustdds=error";
 
+/// Target prefix of ros2-client's log records, and the directive that keeps it to warnings:
+/// at `info` it logs two lines for every topic a node creates.
+pub const ROS2_CLIENT_LOG_TARGET: &str = "ros2_client";
+pub const QUIET_ROS2_CLIENT_DIRECTIVE: &str = "ros2_client=warn";
+
 /// Why a ROS 2 operation failed. Each variant names the topic, node or value involved.
 #[derive(Debug, thiserror::Error)]
 pub enum RosError {
@@ -113,17 +118,24 @@ pub fn parse_domain_id(value: &str, configured: u16) -> Result<u16, RosError> {
     }
 }
 
-/// Adds [`QUIET_RUSTDDS_DIRECTIVE`] to a log filter, unless the filter already says something
-/// about RustDDS (a `RUST_LOG=rustdds=debug` asked for on purpose wins).
+/// Adds [`QUIET_RUSTDDS_DIRECTIVE`] and [`QUIET_ROS2_CLIENT_DIRECTIVE`] to a log filter,
+/// each unless the filter already says something about that crate (a
+/// `RUST_LOG=rustdds=debug` asked for on purpose wins).
 pub fn quiet_rustdds(filter: EnvFilter) -> EnvFilter {
-    if filter.to_string().contains(RUSTDDS_LOG_TARGET) {
-        return filter;
+    let mut filter = filter;
+    for (target, directive) in [
+        (RUSTDDS_LOG_TARGET, QUIET_RUSTDDS_DIRECTIVE),
+        (ROS2_CLIENT_LOG_TARGET, QUIET_ROS2_CLIENT_DIRECTIVE),
+    ] {
+        if filter.to_string().contains(target) {
+            continue;
+        }
+        // The directives are constants that a unit test parses; a failure keeps the filter.
+        if let Ok(d) = directive.parse() {
+            filter = filter.add_directive(d);
+        }
     }
-    match QUIET_RUSTDDS_DIRECTIVE.parse() {
-        Ok(directive) => filter.add_directive(directive),
-        // The directive is a constant that a unit test parses; keep the filter as it is.
-        Err(_) => filter,
-    }
+    filter
 }
 
 /// A ROS 2 node with its own DDS participant. One context per node, because two nodes on one

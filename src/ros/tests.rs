@@ -124,6 +124,7 @@ fn node_refuses_bad_names_before_any_dds() {
 fn rustdds_filter_directive() {
     let quiet = quiet_rustdds(EnvFilter::new("info")).to_string();
     assert!(quiet.contains(QUIET_RUSTDDS_DIRECTIVE), "{quiet}");
+    assert!(quiet.contains(QUIET_ROS2_CLIENT_DIRECTIVE), "{quiet}");
     assert!(quiet.contains("info"), "{quiet}");
     // A filter that names RustDDS on purpose is kept as it is.
     let chosen = quiet_rustdds(EnvFilter::new("info,rustdds=debug")).to_string();

@@ -19,6 +19,7 @@ mod follower_sim;
 mod ik_success;
 mod memory_e2e;
 mod navigate_cli;
+mod navigate_ros;
 mod perception_image;
 mod perception_minilm;
 mod perception_model_errors;

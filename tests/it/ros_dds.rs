@@ -16,15 +16,10 @@ use proptest::prelude::*;
 use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::fmt::Debug;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 type TestResult = Result<(), Box<dyn std::error::Error>>;
 
-/// Set in the re-run test process once it is inside the namespace.
-const IN_NETNS_ENV: &str = "DOVSG_TEST_IN_NETNS";
-/// Brings up `lo` and routes multicast (SPDP discovery) to it, then runs the command.
-const NETNS_SCRIPT: &str = r#"ip link set lo up && ip route add 224.0.0.0/4 dev lo && exec "$@""#;
 /// Bound on every wait (discovery, delivery); nothing asserts on time otherwise.
 const TIMEOUT: Duration = Duration::from_secs(10);
 /// Sleep between polls of a subscriber.
@@ -33,66 +28,10 @@ const POLL: Duration = Duration::from_millis(2);
 /// is not resent to it, even on a reliable topic with volatile durability).
 const REPUBLISH: Duration = Duration::from_millis(500);
 
-/// Runs `body` inside a private network namespace. Outside one, it re-runs this test (by its
-/// exact name) under `unshare` and checks that the child ran it and passed.
+/// Runs `body` inside a private network namespace (`common::netns::in_netns`), this module's
+/// test `test_name` re-run there.
 fn in_netns(test_name: &str, body: impl FnOnce() -> TestResult) -> TestResult {
-    // libtest names a test by its path below the crate root: `ros_dds::name`.
-    let module = module_path!().split_once("::").map_or("", |(_, m)| m);
-    let test_name = &format!("{module}::{test_name}");
-    if std::env::var_os(IN_NETNS_ENV).is_some() {
-        only_loopback()?;
-        return body();
-    }
-    let flags = unshare_flags().ok_or(
-        "cannot create a network namespace (`unshare -n` and `unshare -rn` both failed); \
-         DDS tests never run outside one",
-    )?;
-    let out = Command::new("unshare")
-        .args(flags)
-        .args(["sh", "-c", NETNS_SCRIPT, "sh"])
-        .arg(std::env::current_exe()?)
-        .args(["--exact", test_name, "--nocapture", "--test-threads=1"])
-        .env(IN_NETNS_ENV, "1")
-        .output()?;
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    print!("{stdout}");
-    eprint!("{}", String::from_utf8_lossy(&out.stderr));
-    if !out.status.success() {
-        return Err(format!("{test_name} failed inside the namespace: {}", out.status).into());
-    }
-    // `--exact` with a wrong name runs nothing and still exits 0.
-    if !stdout.contains("test result: ok. 1 passed") {
-        return Err(format!("{test_name} did not run inside the namespace").into());
-    }
-    Ok(())
-}
-
-/// `unshare` flags that work here: a plain network namespace as root, else one inside a user
-/// namespace (unprivileged).
-fn unshare_flags() -> Option<&'static [&'static str]> {
-    [&["-n"][..], &["-r", "-n"][..]].into_iter().find(|flags| {
-        Command::new("unshare")
-            .args(*flags)
-            .arg("true")
-            .status()
-            .is_ok_and(|s| s.success())
-    })
-}
-
-/// Refuses to start DDS unless `lo` is the only interface of this process's namespace
-/// (`/proc/net/dev` is per namespace; `/sys/class/net` is not, without a remount).
-fn only_loopback() -> TestResult {
-    let dev = std::fs::read_to_string("/proc/net/dev")?;
-    let interfaces: Vec<&str> = dev
-        .lines()
-        .skip(2)
-        .filter_map(|line| line.split(':').next())
-        .map(str::trim)
-        .collect();
-    if interfaces != ["lo"] {
-        return Err(format!("not in a loopback-only namespace: interfaces {interfaces:?}").into());
-    }
-    Ok(())
+    common::netns::in_netns(module_path!(), test_name, &[], body)
 }
 
 /// Polls `done` until it holds or [`TIMEOUT`] passes.

@@ -13,6 +13,8 @@ use dovsg::msg::visualization_msgs::*;
 use proptest::collection::vec;
 use proptest::prelude::*;
 
+pub mod netns;
+
 pub fn f64s() -> impl Strategy<Value = f64> {
     prop_oneof![
         -1e6f64..1e6,

@@ -1,0 +1,418 @@
+//! `dovsg navigate --drive` over real DDS: `dovsg sim-robot` (the simulated Ranger Mini speaking
+//! ranger_ros2's topics) and the navigator run as two processes in one private network
+//! namespace; this test is a third participant that watches `/cmd_vel`, `/dovsg/path`, the
+//! latched `/map` (joining late) and the simulator's true pose. The drive is judged by the
+//! true pose, not by the navigator's report.
+
+use crate::common::netns::{self, TestResult};
+use crate::common::{s, seed3_home};
+use dovsg::config::FollowerConfig;
+use dovsg::msg::geometry_msgs::Twist;
+use dovsg::msg::nav_msgs::{OccupancyGrid, Odometry, Path};
+use dovsg::navigation::messages::pose2_of_msg;
+use dovsg::navigation::{Pose2, wrap_angle};
+use dovsg::ros::{Node, Subscriber, reliable_qos, transient_local_qos};
+use std::path::PathBuf;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// The memory folder, handed to the child inside the namespace (it is built outside, once).
+const MEMORY_ENV: &str = "DOVSG_TEST_NAV_MEMORY";
+/// Bound on every wait; nothing asserts on time.
+const TIMEOUT: Duration = Duration::from_secs(20);
+/// A drive of a few metres at 0.3 m/s takes well under this.
+const DRIVE_TIMEOUT: Duration = Duration::from_secs(120);
+
+fn memory() -> PathBuf {
+    match std::env::var_os(MEMORY_ENV) {
+        Some(p) if netns::inside() => PathBuf::from(p),
+        _ => seed3_home().2.clone(),
+    }
+}
+
+/// A child process that is killed if the test ends before it is waited for.
+struct Process(Option<Child>);
+
+impl Process {
+    fn spawn(domain: u16, args: &[&str]) -> std::io::Result<Self> {
+        Command::new(env!("CARGO_BIN_EXE_dovsg"))
+            .args(["--log", "warn"])
+            .args(args)
+            .env("ROS_DOMAIN_ID", domain.to_string())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map(|c| Process(Some(c)))
+    }
+
+    fn signal(&self, name: &str) -> TestResult {
+        let pid = self.0.as_ref().ok_or("process already waited for")?.id();
+        let ok = Command::new("kill")
+            .args([format!("-{name}"), pid.to_string()])
+            .status()?
+            .success();
+        if ok {
+            Ok(())
+        } else {
+            Err(format!("kill -{name} {pid} failed").into())
+        }
+    }
+
+    fn running(&mut self) -> Result<bool, std::io::Error> {
+        match self.0.as_mut() {
+            Some(c) => Ok(c.try_wait()?.is_none()),
+            None => Ok(false),
+        }
+    }
+
+    /// Waits for the exit (killing the process after `limit`).
+    fn finish(&mut self, limit: Duration) -> Result<Output, Box<dyn std::error::Error>> {
+        let deadline = Instant::now() + limit;
+        while self.running()? {
+            if Instant::now() > deadline {
+                self.signal("KILL")?;
+                return Err(format!("process still running after {limit:?}").into());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let child = self.0.take().ok_or("process already waited for")?;
+        Ok(child.wait_with_output()?)
+    }
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// A target a few poses of driving away from the memory's default start, and that start.
+fn target_and_start(
+    memory: &std::path::Path,
+) -> Result<(String, Pose2), Box<dyn std::error::Error>> {
+    for class in ["cabinet", "shelf", "table"] {
+        let out =
+            crate::common::dovsg(&["navigate", "--memory", s(memory), "--to", class, "--json"]);
+        if !out.status.success() {
+            continue;
+        }
+        let r: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+        let length = r["length_m"].as_f64().unwrap_or(0.0);
+        let first = &r["path"][0];
+        if length > 0.5 {
+            let v = |i: usize| first[i].as_f64().ok_or("path pose");
+            return Ok((class.to_string(), Pose2::new(v(0)?, v(1)?, v(2)?)));
+        }
+    }
+    Err("no furniture class needs a drive of more than 0.5 m from the default start".into())
+}
+
+fn pose_arg(p: &Pose2) -> String {
+    format!("{},{},{}", p.x, p.y, p.yaw)
+}
+
+/// Everything `sub` holds now, in order.
+fn drain<M: dovsg::ros::DdsMessage>(sub: &Subscriber<M>) -> Result<Vec<M>, dovsg::ros::RosError> {
+    let mut all = Vec::new();
+    while let Some(m) = sub.take()? {
+        all.push(m);
+    }
+    Ok(all)
+}
+
+fn true_pose(truth: &[Odometry]) -> Result<Pose2, Box<dyn std::error::Error>> {
+    let last = truth.last().ok_or("no ground truth from sim-robot")?;
+    assert_eq!(last.header.frame_id, "map");
+    Ok(pose2_of_msg(&last.pose.pose).ok_or("ground truth is not a pose")?)
+}
+
+#[test]
+fn navigate_drives_the_simulated_base_over_dds_to_the_goal() -> TestResult {
+    let memory = memory();
+    netns::in_netns(
+        module_path!(),
+        "navigate_drives_the_simulated_base_over_dds_to_the_goal",
+        &[(MEMORY_ENV, memory.as_os_str())],
+        || drive_to_the_goal(&memory),
+    )
+}
+
+fn drive_to_the_goal(memory: &std::path::Path) -> TestResult {
+    const DOMAIN: u16 = 81;
+    let (class, start) = target_and_start(memory)?;
+    let start_arg = pose_arg(&start);
+    // Exact odometry: the drive must then end within the follower's tolerance in TRUTH.
+    let mut robot = Process::spawn(
+        DOMAIN,
+        &[
+            "sim-robot",
+            "--seed",
+            "3",
+            "--start",
+            &start_arg,
+            "--odom-noise",
+            "0",
+            "--json",
+        ],
+    )?;
+    let mut node = Node::new("/dovsg_test", "observer", DOMAIN)?;
+    let truth_sub: Subscriber<Odometry> = node.subscriber("/sim/ground_truth", &reliable_qos())?;
+    let cmd_sub: Subscriber<Twist> = node.subscriber("/cmd_vel", &reliable_qos())?;
+    let path_sub: Subscriber<Path> = node.subscriber("/dovsg/path", &transient_local_qos(1))?;
+    let mut truth = Vec::new();
+    let deadline = Instant::now() + TIMEOUT;
+    while truth.is_empty() {
+        truth.extend(drain(&truth_sub)?);
+        if Instant::now() > deadline {
+            return Err("sim-robot published no ground truth".into());
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let begin = true_pose(&truth)?;
+    assert!(begin.distance(&start) < 1e-9, "sim-robot starts at --start");
+
+    let mut nav = Process::spawn(
+        DOMAIN,
+        &[
+            "navigate",
+            "--memory",
+            s(memory),
+            "--to",
+            &class,
+            "--from",
+            &start_arg,
+            "--drive",
+            "--json",
+        ],
+    )?;
+    let mut cmds: Vec<Twist> = Vec::new();
+    let mut map: Option<OccupancyGrid> = None;
+    let mut map_sub: Option<Subscriber<OccupancyGrid>> = None;
+    let mut path: Option<Path> = None;
+    let deadline = Instant::now() + DRIVE_TIMEOUT;
+    while nav.running()? {
+        if Instant::now() > deadline {
+            return Err("navigate --drive did not finish".into());
+        }
+        cmds.extend(drain(&cmd_sub)?);
+        truth.extend(drain(&truth_sub)?);
+        if path.is_none() {
+            path = path_sub.take()?;
+        }
+        // Join /map only once the base is moving: the map was published before, so only
+        // transient-local durability can deliver it.
+        if map_sub.is_none() && cmds.iter().any(|c| c.linear.x != 0.0 || c.linear.y != 0.0) {
+            map_sub = Some(node.subscriber("/map", &transient_local_qos(1))?);
+        }
+        if let (Some(sub), None) = (&map_sub, &map) {
+            map = sub.take()?;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let out = nav.finish(TIMEOUT)?;
+    assert!(
+        out.status.success(),
+        "navigate --drive: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    let drive = &report["drive"];
+    assert_eq!(drive["reached"], true, "{report}");
+
+    // Let the last commands land, then read where the base truly is.
+    let settle = Instant::now() + Duration::from_millis(500);
+    while Instant::now() < settle {
+        cmds.extend(drain(&cmd_sub)?);
+        truth.extend(drain(&truth_sub)?);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let goal = report["goal"].as_array().ok_or("goal")?;
+    let g = |i: usize| goal[i].as_f64().ok_or("goal pose");
+    let goal = Pose2::new(g(0)?, g(1)?, g(2)?);
+    let end = true_pose(&truth)?;
+    let cfg = FollowerConfig::default();
+    assert!(
+        end.distance(&goal) <= cfg.goal_tolerance_m
+            && wrap_angle(end.yaw - goal.yaw).abs() <= cfg.goal_yaw_tolerance_deg.to_radians(),
+        "true end {end:?}, goal {goal:?}"
+    );
+    assert!(
+        end.distance(&begin) > 0.4,
+        "the base drove: {begin:?} -> {end:?}"
+    );
+    let at_rest = truth
+        .last()
+        .map(|t| t.twist.twist.linear.x.hypot(t.twist.twist.linear.y));
+    assert!(
+        at_rest.is_some_and(|v| v < 1e-3),
+        "the base is at rest: {at_rest:?}"
+    );
+
+    // Commands: within the follower's limits, and the last one is a stop.
+    assert!(cmds.len() >= 20, "{} commands", cmds.len());
+    for c in &cmds {
+        assert!(
+            c.linear.x.hypot(c.linear.y) <= cfg.max_linear_mps + 1e-9,
+            "{c:?}"
+        );
+        assert!(
+            c.angular.z.abs() <= cfg.max_angular_deg_s.to_radians() + 1e-9,
+            "{c:?}"
+        );
+    }
+    let last = cmds.last().ok_or("no command")?;
+    assert_eq!(
+        (last.linear.x, last.linear.y, last.angular.z),
+        (0.0, 0.0, 0.0)
+    );
+
+    // /dovsg/path is the printed path; /map is latched, in the map frame, and free under it.
+    let path = path.ok_or("no /dovsg/path")?;
+    let printed = report["path"].as_array().ok_or("path")?;
+    assert_eq!(path.header.frame_id, "map");
+    assert_eq!(path.poses.len(), printed.len());
+    for (p, q) in path.poses.iter().zip(printed) {
+        let p = pose2_of_msg(&p.pose).ok_or("path pose")?;
+        let q = [0, 1].map(|i| q[i].as_f64().unwrap_or(f64::NAN));
+        assert!((p.x - q[0]).abs() < 1e-9 && (p.y - q[1]).abs() < 1e-9);
+    }
+    let map = map.ok_or("the late joiner got no /map")?;
+    assert_eq!(map.header.frame_id, "map");
+    assert!((f64::from(map.info.resolution) - 0.05).abs() < 1e-6);
+    let (w, h) = (map.info.width as usize, map.info.height as usize);
+    assert_eq!(map.data.len(), w * h);
+    for p in &path.poses {
+        let cx = ((p.pose.position.x - map.info.origin.position.x) / 0.05).floor();
+        let cy = ((p.pose.position.y - map.info.origin.position.y) / 0.05).floor();
+        assert!(cx >= 0.0 && cy >= 0.0 && (cx as usize) < w && (cy as usize) < h);
+        assert_eq!(
+            map.data[cy as usize * w + cx as usize],
+            0,
+            "path over a non-free cell"
+        );
+    }
+
+    robot.signal("TERM")?;
+    let out = robot.finish(TIMEOUT)?;
+    assert!(
+        out.status.success(),
+        "sim-robot: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let sim: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    assert_eq!(
+        sim["watchdog_stops"], 0,
+        "the navigator stopped the base itself: {sim}"
+    );
+    assert!(
+        sim["commands"].as_u64().unwrap_or(0) >= cmds.len() as u64 / 2,
+        "{sim}"
+    );
+    Ok(())
+}
+
+#[test]
+fn sigint_mid_drive_stops_the_base_and_no_driver_is_a_clear_error() -> TestResult {
+    let memory = memory();
+    netns::in_netns(
+        module_path!(),
+        "sigint_mid_drive_stops_the_base_and_no_driver_is_a_clear_error",
+        &[(MEMORY_ENV, memory.as_os_str())],
+        || interrupted_and_driverless(&memory),
+    )
+}
+
+fn interrupted_and_driverless(memory: &std::path::Path) -> TestResult {
+    const DOMAIN: u16 = 82;
+    let (class, start) = target_and_start(memory)?;
+    let start_arg = pose_arg(&start);
+    let drive_args = [
+        "navigate",
+        "--memory",
+        s(memory),
+        "--to",
+        &class,
+        "--from",
+        &start_arg,
+        "--drive",
+    ];
+
+    // No base driver: a clear error, soon (the wait is configured down to 1 s).
+    let dir = tempfile::tempdir()?;
+    let cfg = dir.path().join("quick.toml");
+    std::fs::write(&cfg, "[navigation.follower]\nfirst_odom_timeout_s = 1.0\n")?;
+    let mut args: Vec<&str> = vec!["--config", s(&cfg)];
+    args.extend(drive_args);
+    let out = Process::spawn(DOMAIN, &args)?.finish(TIMEOUT)?;
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("no odometry within") && err.contains("first_odom_timeout_s"),
+        "{err}"
+    );
+
+    // SIGINT while driving: the navigator stops the base and fails with the reason.
+    let mut robot = Process::spawn(
+        DOMAIN,
+        &["sim-robot", "--seed", "3", "--start", &start_arg, "--json"],
+    )?;
+    let mut node = Node::new("/dovsg_test", "observer", DOMAIN)?;
+    let truth_sub: Subscriber<Odometry> = node.subscriber("/sim/ground_truth", &reliable_qos())?;
+    let cmd_sub: Subscriber<Twist> = node.subscriber("/cmd_vel", &reliable_qos())?;
+    let mut nav = Process::spawn(DOMAIN, &drive_args)?;
+    let mut cmds: Vec<Twist> = Vec::new();
+    let deadline = Instant::now() + TIMEOUT;
+    // Interrupt once the base has been commanded for a while (it is then moving).
+    while cmds
+        .iter()
+        .filter(|c| c.linear.x != 0.0 || c.linear.y != 0.0)
+        .count()
+        < 20
+    {
+        if Instant::now() > deadline || !nav.running()? {
+            return Err("the navigator never drove".into());
+        }
+        cmds.extend(drain(&cmd_sub)?);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    nav.signal("INT")?;
+    // Keep taking while the navigator lives: RustDDS drops the unread samples of a writer
+    // whose participant has left.
+    let deadline = Instant::now() + TIMEOUT;
+    while nav.running()? && Instant::now() < deadline {
+        cmds.extend(drain(&cmd_sub)?);
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let out = nav.finish(TIMEOUT)?;
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("cancelled"), "{err}");
+    let settle = Instant::now() + Duration::from_millis(1500);
+    let mut truth = Vec::new();
+    while Instant::now() < settle {
+        cmds.extend(drain(&cmd_sub)?);
+        truth.extend(drain(&truth_sub)?);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let last = cmds.last().ok_or("no command")?;
+    assert_eq!(
+        (last.linear.x, last.linear.y, last.angular.z),
+        (0.0, 0.0, 0.0)
+    );
+    let speed = truth
+        .last()
+        .map(|t| t.twist.twist.linear.x.hypot(t.twist.twist.linear.y));
+    assert!(
+        speed.is_some_and(|v| v < 1e-3),
+        "the base is at rest: {speed:?}"
+    );
+    robot.signal("TERM")?;
+    let out = robot.finish(TIMEOUT)?;
+    let sim: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    // Stopped by the navigator's own stop, not by the firmware watchdog.
+    assert_eq!(sim["watchdog_stops"], 0, "{sim}");
+    Ok(())
+}
