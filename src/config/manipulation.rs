@@ -293,6 +293,11 @@ pub struct PlaceConfig {
     /// it picked from needs the hand turned; the object's footprint is then checked as the
     /// square that holds it at any heading.
     pub release_yaw_steps: u32,
+    /// When true the search goes on past `search_radius_m`, over the target's whole top (still
+    /// nearest Eq. 13's anchor first): a base beside a big table may not reach its centre, and
+    /// the reachable spot nearest the centre is the spot DovSG's search would have picked had
+    /// its radius been larger. False is DovSG's search alone.
+    pub search_whole_top: bool,
 }
 
 impl Default for PlaceConfig {
@@ -303,6 +308,7 @@ impl Default for PlaceConfig {
             search_radius_m: 0.3,
             footprint_margin_m: 0.01,
             release_yaw_steps: 8,
+            search_whole_top: true,
         }
     }
 }

@@ -16,14 +16,15 @@ pub struct NavigationConfig {
     /// Highest voxel centre height that counts as an obstacle, metres (DovSG: 1.3; above it the
     /// base and the folded arm pass under).
     pub obstacle_z_max_m: f64,
-    /// Voxels a cell needs in the height band to be an obstacle, counted at 1 cm voxels
-    /// (DovSG: 100). Known limit: the memory holds each surface voxel once, so a table top
-    /// seen from above fills only 25 voxels of a 5 cm cell and does not block at 100; only
-    /// the legs and sides do. At 20, table tops block, but then the base stands too far from
-    /// a table for the arm to reach Eq. 13's place anchor (the table's centre): changing it
-    /// waits for a place that picks a reachable spot. Scaled to the map's voxel size `v` by surface area,
-    /// `N(v) = max(1, round(N_1cm * (0.01 / v)^2))`, because a depth camera sees surfaces:
-    /// the same patch of surface holds a quarter as many voxels at twice the edge.
+    /// Voxels a cell needs in the height band to be an obstacle, counted at 1 cm voxels.
+    /// Not DovSG's 100: the memory holds each surface voxel once, so a table top seen from
+    /// above fills only 25 voxels of a 5 cm cell, and at 100 only the legs and sides block: the
+    /// base planned under tables (on seed 3, 293 of 1326 free cells lay under furniture tops).
+    /// At 20 the tops block; the base then stands beside the table's edge, and the place
+    /// searches the whole top for the reachable spot nearest Eq. 13's anchor
+    /// (`manipulation.place.search_whole_top`). Scaled to the map's voxel size `v` by surface
+    /// area, `N(v) = max(1, round(N_1cm * (0.01 / v)^2))`, because a depth camera sees
+    /// surfaces: the same patch of surface holds a quarter as many voxels at twice the edge.
     pub obstacle_voxels_at_1cm: u32,
     /// Cells that no observation fell in are blocked (DovSG's default: the robot does not
     /// drive where it has never looked).
@@ -75,7 +76,7 @@ impl Default for NavigationConfig {
             cell_size_m: 0.05,
             obstacle_z_min_m: 0.1,
             obstacle_z_max_m: 1.3,
-            obstacle_voxels_at_1cm: 100,
+            obstacle_voxels_at_1cm: 20,
             conservative: true,
             inflate_unknown: false,
             robot_radius_m: 0.2,
@@ -491,7 +492,11 @@ mod tests {
 
     #[test]
     fn voxel_count_scales_with_surface_area() {
-        let c = NavigationConfig::default();
+        assert_eq!(NavigationConfig::default().obstacle_min_voxels(0.01), 20);
+        let c = NavigationConfig {
+            obstacle_voxels_at_1cm: 100,
+            ..Default::default()
+        };
         assert_eq!(c.obstacle_min_voxels(0.01), 100);
         assert_eq!(c.obstacle_min_voxels(0.02), 25);
         assert_eq!(c.obstacle_min_voxels(0.005), 400);

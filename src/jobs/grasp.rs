@@ -355,6 +355,8 @@ pub struct PlaceOut {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PlaceFilters {
     pub spots_not_free: usize,
+    /// Free spots beyond the arm's reach probed towards the anchor (no IK tried).
+    pub removed_reach: usize,
     pub removed_ik: usize,
     pub removed_collision: usize,
 }
@@ -565,6 +567,7 @@ pub fn place_job(config: &Config, opts: &PlaceOptions) -> Result<PlaceOutput, Jo
         place,
         filters: PlaceFilters {
             spots_not_free: report.spots_not_free,
+            removed_reach: report.removed_reach,
             removed_ik: report.removed_ik,
             removed_collision: report.removed_collision,
         },
@@ -661,8 +664,8 @@ impl Report for PlaceOutput {
         }
         let f = &self.filters;
         out += &format!(
-            "spots removed: not free {}, IK {}, collision {}\n",
-            f.spots_not_free, f.removed_ik, f.removed_collision
+            "spots removed: not free {}, out of reach {}, IK {}, collision {}\n",
+            f.spots_not_free, f.removed_reach, f.removed_ik, f.removed_collision
         );
         out
     }

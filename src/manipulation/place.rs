@@ -63,6 +63,23 @@ fn bounds(points: &[Point3]) -> (Vec3d, Vec3d) {
     (lo, hi)
 }
 
+/// Eq. 13's frame of a request: the anchor (x_m, y_m, z_max) of the target, the bottom centre
+/// of the held object, and the release height of that bottom (z_max plus the buffer).
+fn eq13_frame(req: &PlaceRequest<'_>, config: &PlaceConfig) -> (Point3d, Point3d, f64) {
+    let n = req.target.len().max(1) as f64;
+    let (xm, ym) = req.target.iter().fold((0.0, 0.0), |(a, b), p| {
+        (a + p.x as f64 / n, b + p.y as f64 / n)
+    });
+    let (_, thi) = bounds(req.target);
+    let (hlo, hhi) = bounds(req.held);
+    let held_bottom = Point3d::new(0.5 * (hlo.x + hhi.x), 0.5 * (hlo.y + hhi.y), hlo.z);
+    (
+        Point3d::new(xm, ym, thi.z),
+        held_bottom,
+        thi.z + config.buffer_m,
+    )
+}
+
 fn finite(points: &[Point3]) -> bool {
     points
         .iter()
@@ -121,14 +138,10 @@ pub fn plan_place_with(
         occupied.insert(key(p.x as f64, p.y as f64, p.z as f64));
     }
     // Eq. 13: (x_m, y_m) the mean of the target's voxels, z_max its top.
-    let n = req.target.len() as f64;
-    let (xm, ym) = req.target.iter().fold((0.0, 0.0), |(a, b), p| {
-        (a + p.x as f64 / n, b + p.y as f64 / n)
-    });
+    let (anchor, held_bottom, release_z) = eq13_frame(req, config);
+    let (xm, ym, z_max) = (anchor.x, anchor.y, anchor.z);
     let (tlo, thi) = bounds(req.target);
-    let z_max = thi.z;
     let (hlo, hhi) = bounds(req.held);
-    let held_bottom = Point3d::new(0.5 * (hlo.x + hhi.x), 0.5 * (hlo.y + hhi.y), hlo.z);
     let (hx, hy) = (
         0.5 * (hhi.x - hlo.x) + 0.5 * s,
         0.5 * (hhi.y - hlo.y) + 0.5 * s,
@@ -147,9 +160,17 @@ pub fn plan_place_with(
         0.0,
     );
     let held_h = hhi.z - hlo.z + s;
-    let release_z = z_max + config.buffer_m;
-    // Candidate spots, nearest first.
-    let r = (config.search_radius_m / config.search_step_m).floor() as i64;
+    // Candidate spots, nearest first: within DovSG's radius, or over the whole top.
+    let radius = if config.search_whole_top {
+        let far = [tlo.x, thi.x]
+            .iter()
+            .flat_map(|&x| [tlo.y, thi.y].map(|y| (x - xm).hypot(y - ym)))
+            .fold(0.0, f64::max);
+        config.search_radius_m.max(far)
+    } else {
+        config.search_radius_m
+    };
+    let r = (radius / config.search_step_m).floor() as i64;
     let mut spots: Vec<(i64, i64)> = (-r..=r)
         .flat_map(|i| (-r..=r).map(move |j| (i, j)))
         .filter(|(i, j)| i * i + j * j <= r * r)
@@ -249,10 +270,16 @@ pub struct PlaceReport {
     pub best: Option<ArmPlace>,
     /// Spots whose footprint column was not free (or not over the interior for `inside`).
     pub spots_not_free: usize,
+    /// Free spots farther from the arm's axis than the reach probed towards the anchor
+    /// (`search_whole_top` only; not tried with IK).
+    pub removed_reach: usize,
     /// Free spots no joint vector reaches.
     pub removed_ik: usize,
     /// Free, reachable spots where the arm would touch the map or itself.
     pub removed_collision: usize,
+    /// The probed reach at the release height, metres from the arm's axis (`None`: not
+    /// probed, or the anchor itself is reachable).
+    pub probed_reach_m: Option<f64>,
 }
 
 /// Place planning with the arm: Eq. 13 spots filtered by IK and collision.
@@ -277,30 +304,54 @@ impl PlacePlanner<'_> {
         let mut report = PlaceReport::default();
         let mut found = None;
         let steps = self.config.release_yaw_steps.max(1);
-        let (place, rejected) = plan_place_with(req, self.config, |p| {
-            // Headings nearest the grasped one first: 0, +d, -d, +2d, ...
-            let d = std::f64::consts::TAU / f64::from(steps);
-            let mut reached = false;
-            for k in 0..steps {
+        // Headings nearest the grasped one first: 0, +d, -d, +2d, ...
+        let d = std::f64::consts::TAU / f64::from(steps);
+        let headings: Vec<f64> = (0..steps)
+            .map(|k| {
                 let step = f64::from(k.div_ceil(2));
-                let yaw = if k % 2 == 1 { step * d } else { -step * d };
-                let map_from_tcp = turned_about_vertical(&p.map_from_tcp, &p.release_bottom, yaw);
-                let base_from_tcp = base_from_map * map_from_tcp;
-                let Ok(sol) = self
-                    .ik
-                    .solve(&base_from_tcp, Frame::Tcp, IkMode::Pose, current)
+                if k % 2 == 1 { step * d } else { -step * d }
+            })
+            .collect();
+        // IK of the release at `map_from_tcp` turned by `yaw` about the release point.
+        let solve = |map_from_tcp: &Iso3d, pivot: &Point3d, yaw: f64| {
+            let map_from_tcp = turned_about_vertical(map_from_tcp, pivot, yaw);
+            let base_from_tcp = base_from_map * map_from_tcp;
+            self.ik
+                .solve(&base_from_tcp, Frame::Tcp, IkMode::Pose, current)
+                .ok()
+                .map(|sol| (map_from_tcp, base_from_tcp, sol.joints))
+        };
+        let probed = if self.config.search_whole_top {
+            self.probe_reach(req, map_from_base, &headings, &solve)
+        } else {
+            None
+        };
+        report.probed_reach_m = probed;
+        let axis = map_from_base.translation.vector;
+        let (place, rejected) = plan_place_with(req, self.config, |p| {
+            if let Some(r) = probed {
+                let off = (p.release_bottom.x - axis.x).hypot(p.release_bottom.y - axis.y);
+                if off > r + self.config.search_step_m {
+                    report.removed_reach += 1;
+                    return false;
+                }
+            }
+            let mut reached = false;
+            for &yaw in &headings {
+                let Some((map_from_tcp, base_from_tcp, joints)) =
+                    solve(&p.map_from_tcp, &p.release_bottom, yaw)
                 else {
                     continue;
                 };
                 reached = true;
                 if self
                     .collision
-                    .check(&sol.joints, gripper_rad, map_from_base, obstacles)
+                    .check(&joints, gripper_rad, map_from_base, obstacles)
                     .is_some()
                 {
                     continue;
                 }
-                found = Some((map_from_tcp, base_from_tcp, sol.joints));
+                found = Some((map_from_tcp, base_from_tcp, joints));
                 return true;
             }
             if reached {
@@ -310,7 +361,7 @@ impl PlacePlanner<'_> {
             }
             false
         })?;
-        let filtered = report.removed_ik + report.removed_collision;
+        let filtered = report.removed_reach + report.removed_ik + report.removed_collision;
         report.spots_not_free = rejected - filtered;
         if let (Some(mut place), Some((map_from_tcp, base_from_tcp, joints))) = (place, found) {
             place.map_from_tcp = map_from_tcp;
@@ -321,6 +372,67 @@ impl PlacePlanner<'_> {
             });
         }
         Ok(report)
+    }
+
+    /// How far from the arm's axis (joint 1, the z axis of `link_base`) the release can be at
+    /// its height, probed on the line from the axis to Eq. 13's anchor: the arm's workspace at
+    /// one height and tool attitude is (nearly) an annulus about that axis, so spots beyond it
+    /// need no IK. `None` when the anchor itself is reachable (nothing is pruned); `Some(0)`
+    /// when no point of the line is, at 5 cm steps (the attitude is out of reach at this
+    /// height: every spot is pruned). At most about 30 IK calls, against the hundreds a big
+    /// table's top would cost (a failing place took 57 s in release before this probe).
+    fn probe_reach(
+        &self,
+        req: &PlaceRequest<'_>,
+        map_from_base: &Iso3d,
+        headings: &[f64],
+        solve: &impl Fn(&Iso3d, &Point3d, f64) -> Option<(Iso3d, Iso3d, Joints)>,
+    ) -> Option<f64> {
+        let (anchor, held_bottom, release_z) = eq13_frame(req, self.config);
+        let axis = map_from_base.translation.vector;
+        let (dx, dy) = (anchor.x - axis.x, anchor.y - axis.y);
+        let r_anchor = dx.hypot(dy);
+        if r_anchor < 1e-6 {
+            return None;
+        }
+        let grasp = &req.grasp_map_from_tcp;
+        let reachable = |r: f64| {
+            let bottom = Point3d::new(
+                axis.x + dx / r_anchor * r,
+                axis.y + dy / r_anchor * r,
+                release_z,
+            );
+            let shift = bottom - held_bottom;
+            let tcp = Iso3d::from_parts((grasp.translation.vector + shift).into(), grasp.rotation);
+            headings
+                .iter()
+                .any(|&yaw| solve(&tcp, &bottom, yaw).is_some())
+        };
+        if reachable(r_anchor) {
+            return None;
+        }
+        // Inwards in coarse steps to a reachable point, then bisect to a few millimetres.
+        const COARSE_M: f64 = 0.05;
+        let mut lo = r_anchor;
+        loop {
+            lo -= COARSE_M;
+            if lo <= 0.0 {
+                return Some(0.0);
+            }
+            if reachable(lo) {
+                break;
+            }
+        }
+        let mut hi = (lo + COARSE_M).min(r_anchor);
+        while hi - lo > 0.005 {
+            let mid = 0.5 * (lo + hi);
+            if reachable(mid) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Some(lo)
     }
 }
 
@@ -477,9 +589,79 @@ mod tests {
         // Rejections by the arm's filters are counted, and the spot stays on the table.
         assert_eq!(
             best.place.spots_rejected,
-            r.removed_ik + r.removed_collision
+            r.removed_reach + r.removed_ik + r.removed_collision
         );
         assert!(best.place.release_bottom.x >= 0.0 && best.place.release_bottom.x <= 0.6);
+        Ok(())
+    }
+
+    #[test]
+    fn a_deep_table_gets_the_reachable_spot_nearest_its_centre()
+    -> Result<(), Box<dyn std::error::Error>> {
+        use crate::config::ManipulationConfig;
+        use crate::manipulation::chain::ArmModel;
+        let arm = ArmModel::xarm6()?;
+        let mut cfg = ManipulationConfig::default();
+        let ik = IkSolver::new(&arm, &cfg.ik, cfg.ready_joints_rad);
+        let cc = CollisionChecker::new(&arm, &cfg.collision);
+        // A 1.6 x 1.4 m top at 0.75 m; the arm's base stands 0.25 m before its long side, at
+        // its middle, 0.3 m above the floor: the centre is 0.95 m away, out of reach.
+        let t = box_voxels(
+            Point3::new(0.0, 0.0, 0.74),
+            Point3::new(1.6, 1.4, 0.75),
+            0.01,
+        );
+        let h = pen();
+        let top_down =
+            crate::manipulation::grasp::rotation_from_front_up(&(-Vec3d::z()), &Vec3d::y())
+                .ok_or("frame")?;
+        let mut req = request(&t, &h, &[], PlaceRelation::On);
+        req.grasp_map_from_tcp =
+            Iso3d::from_parts(nalgebra::Translation3::new(2.05, 2.01, 0.03), top_down);
+        let map_from_base = Iso3d::from_parts(
+            nalgebra::Translation3::new(0.8, -0.25, 0.3),
+            UnitQuatd::from_axis_angle(&Vec3d::z_axis(), std::f64::consts::FRAC_PI_2),
+        );
+        let obs = VoxelObstacles::new(&t, 0.01, &[])?;
+        let plan = |cfg: &PlaceConfig| {
+            PlacePlanner {
+                ik: &ik,
+                collision: &cc,
+                config: cfg,
+            }
+            .plan(
+                &req,
+                &map_from_base,
+                &obs,
+                0.6,
+                &ManipulationConfig::default().ready_joints_rad,
+            )
+        };
+        // DovSG's search alone (0.3 m about the centre) finds nothing the arm reaches.
+        cfg.place.search_whole_top = false;
+        let dovsg = plan(&cfg.place)?;
+        assert!(dovsg.best.is_none(), "{dovsg:?}");
+        assert!(dovsg.removed_ik > 0);
+        // Over the whole top, the spot is on the table, between its near edge and the centre.
+        cfg.place.search_whole_top = true;
+        let r = plan(&cfg.place)?;
+        let best = r.best.as_ref().ok_or("no place on the whole top")?;
+        let b = best.place.release_bottom;
+        assert!(
+            b.x > 0.0 && b.x < 1.6 && b.y > 0.0 && b.y < 0.7 - 0.3,
+            "{b:?}"
+        );
+        assert!(
+            (b.x - 0.8).abs() < 0.2,
+            "nearest the centre means in front of it: {b:?}"
+        );
+        assert!(
+            r.probed_reach_m.is_some_and(|m| m > 0.3 && m < 0.95),
+            "{r:?}"
+        );
+        assert!(r.removed_reach > 0, "{r:?}");
+        let fk = arm.fk(&best.joints, Frame::Tcp);
+        assert!((fk.translation.vector - best.base_from_tcp.translation.vector).norm() < 1e-4);
         Ok(())
     }
 

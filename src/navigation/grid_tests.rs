@@ -34,7 +34,11 @@ fn input<'a>(voxels: &'a [Point3], observed: &'a [Point3], v: f64) -> GridInput<
 
 #[test]
 fn obstacle_needs_the_scaled_count_in_the_height_band() -> R {
-    let cfg = NavigationConfig::default();
+    // DovSG's count, where the arithmetic is easy to follow.
+    let cfg = NavigationConfig {
+        obstacle_voxels_at_1cm: 100,
+        ..Default::default()
+    };
     let fl = floor(2.0);
     // 100 voxels of 1 cm in one cell between z 0.1 and 1.09: an obstacle.
     let mut v = column(1.02, 1.02, 100, 0.1, 0.01);
@@ -236,5 +240,40 @@ fn ranger_mini_footprint_inflates_by_its_circumscribed_radius() -> R {
     let g = NavGrid::build_in_bounds(&input(&v, &fl, 0.01), [0.0; 2], [3.0; 2], &ranger)?;
     assert!(!g.is_free_at_point(1.525 + 0.45, 1.525));
     assert!(g.is_free_at_point(1.525 + 0.5, 1.525));
+    Ok(())
+}
+
+#[test]
+fn a_table_top_seen_from_above_blocks_the_cells_under_it() -> R {
+    // What the memory holds of a table seen from above: one layer of 1 cm surface voxels at
+    // 0.74 m over 0.8 x 0.6 m (25 per 5 cm cell), no legs seen.
+    let mut top = Vec::new();
+    for j in 0..60 {
+        for i in 0..80 {
+            top.push(Point3::new(
+                0.605 + i as f32 * 0.01,
+                0.705 + j as f32 * 0.01,
+                0.74,
+            ));
+        }
+    }
+    let fl = floor(2.0);
+    let under = |cfg: &NavigationConfig| -> Result<bool, NavError> {
+        let g = NavGrid::build_in_bounds(&input(&top, &fl, 0.01), [0.0; 2], [2.0; 2], cfg)?;
+        let c = g
+            .cell_at(1.0, 1.0)
+            .ok_or(NavError::NoPath { expanded: 0 })?;
+        Ok(g.is_obstacle(c))
+    };
+    assert!(
+        under(&NavigationConfig::default())?,
+        "the base would drive under the table"
+    );
+    // DovSG's count lets the base under it.
+    let dovsg = NavigationConfig {
+        obstacle_voxels_at_1cm: 100,
+        ..Default::default()
+    };
+    assert!(!under(&dovsg)?);
     Ok(())
 }
