@@ -129,6 +129,85 @@ fn true_pose(truth: &[Odometry]) -> Result<Pose2, Box<dyn std::error::Error>> {
     Ok(pose2_of_msg(&last.pose.pose).ok_or("ground truth is not a pose")?)
 }
 
+/// The test's own participant: every command the base was sent, and its true pose.
+struct Observer {
+    node: Node,
+    truth_sub: Subscriber<Odometry>,
+    cmd_sub: Subscriber<Twist>,
+    truth: Vec<Odometry>,
+    cmds: Vec<Twist>,
+}
+
+impl Observer {
+    fn new(domain: u16) -> Result<Self, dovsg::ros::RosError> {
+        let mut node = Node::new("/dovsg_test", "observer", domain)?;
+        let truth_sub = node.subscriber("/sim/ground_truth", &reliable_qos())?;
+        let cmd_sub = node.subscriber("/cmd_vel", &reliable_qos())?;
+        Ok(Self {
+            node,
+            truth_sub,
+            cmd_sub,
+            truth: Vec::new(),
+            cmds: Vec::new(),
+        })
+    }
+
+    /// Takes what has arrived.
+    fn take(&mut self) -> Result<(), dovsg::ros::RosError> {
+        self.cmds.extend(drain(&self.cmd_sub)?);
+        self.truth.extend(drain(&self.truth_sub)?);
+        Ok(())
+    }
+
+    /// Takes for `d` (to let the last commands land), or while `process` lives (RustDDS drops
+    /// the unread samples of a writer whose participant has left), at most `d`.
+    fn take_for(&mut self, d: Duration, mut process: Option<&mut Process>) -> TestResult {
+        let until = Instant::now() + d;
+        while Instant::now() < until {
+            self.take()?;
+            if let Some(p) = process.as_deref_mut()
+                && !p.running()?
+            {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        Ok(())
+    }
+
+    fn moving_commands(&self) -> usize {
+        self.cmds
+            .iter()
+            .filter(|c| c.linear.x != 0.0 || c.linear.y != 0.0)
+            .count()
+    }
+
+    /// The last command was a stop and the base is truly at rest.
+    fn assert_stopped(&self) -> TestResult {
+        let last = self.cmds.last().ok_or("no command")?;
+        assert_eq!(
+            (last.linear.x, last.linear.y, last.angular.z),
+            (0.0, 0.0, 0.0)
+        );
+        let speed = self
+            .truth
+            .last()
+            .map(|t| t.twist.twist.linear.x.hypot(t.twist.twist.linear.y));
+        assert!(
+            speed.is_some_and(|v| v < 1e-3),
+            "the base is at rest: {speed:?}"
+        );
+        Ok(())
+    }
+}
+
+/// `dovsg sim-robot` of home 3 at `start`.
+fn sim_robot(domain: u16, start: &str, extra: &[&str]) -> std::io::Result<Process> {
+    let mut args = vec!["sim-robot", "--seed", "3", "--start", start, "--json"];
+    args.extend(extra);
+    Process::spawn(domain, &args)
+}
+
 #[test]
 fn navigate_drives_the_simulated_base_over_dds_to_the_goal() -> TestResult {
     let memory = memory();
@@ -145,33 +224,20 @@ fn drive_to_the_goal(memory: &std::path::Path) -> TestResult {
     let (class, start) = target_and_start(memory)?;
     let start_arg = pose_arg(&start);
     // Exact odometry: the drive must then end within the follower's tolerance in TRUTH.
-    let mut robot = Process::spawn(
-        DOMAIN,
-        &[
-            "sim-robot",
-            "--seed",
-            "3",
-            "--start",
-            &start_arg,
-            "--odom-noise",
-            "0",
-            "--json",
-        ],
-    )?;
-    let mut node = Node::new("/dovsg_test", "observer", DOMAIN)?;
-    let truth_sub: Subscriber<Odometry> = node.subscriber("/sim/ground_truth", &reliable_qos())?;
-    let cmd_sub: Subscriber<Twist> = node.subscriber("/cmd_vel", &reliable_qos())?;
-    let path_sub: Subscriber<Path> = node.subscriber("/dovsg/path", &transient_local_qos(1))?;
-    let mut truth = Vec::new();
+    let mut robot = sim_robot(DOMAIN, &start_arg, &["--odom-noise", "0"])?;
+    let mut seen = Observer::new(DOMAIN)?;
+    let path_sub: Subscriber<Path> = seen
+        .node
+        .subscriber("/dovsg/path", &transient_local_qos(1))?;
     let deadline = Instant::now() + TIMEOUT;
-    while truth.is_empty() {
-        truth.extend(drain(&truth_sub)?);
+    while seen.truth.is_empty() {
+        seen.take()?;
         if Instant::now() > deadline {
             return Err("sim-robot published no ground truth".into());
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    let begin = true_pose(&truth)?;
+    let begin = true_pose(&seen.truth)?;
     assert!(begin.distance(&start) < 1e-9, "sim-robot starts at --start");
 
     let mut nav = Process::spawn(
@@ -188,7 +254,6 @@ fn drive_to_the_goal(memory: &std::path::Path) -> TestResult {
             "--json",
         ],
     )?;
-    let mut cmds: Vec<Twist> = Vec::new();
     let mut map: Option<OccupancyGrid> = None;
     let mut map_sub: Option<Subscriber<OccupancyGrid>> = None;
     let mut path: Option<Path> = None;
@@ -197,15 +262,14 @@ fn drive_to_the_goal(memory: &std::path::Path) -> TestResult {
         if Instant::now() > deadline {
             return Err("navigate --drive did not finish".into());
         }
-        cmds.extend(drain(&cmd_sub)?);
-        truth.extend(drain(&truth_sub)?);
+        seen.take()?;
         if path.is_none() {
             path = path_sub.take()?;
         }
         // Join /map only once the base is moving: the map was published before, so only
         // transient-local durability can deliver it.
-        if map_sub.is_none() && cmds.iter().any(|c| c.linear.x != 0.0 || c.linear.y != 0.0) {
-            map_sub = Some(node.subscriber("/map", &transient_local_qos(1))?);
+        if map_sub.is_none() && seen.moving_commands() > 0 {
+            map_sub = Some(seen.node.subscriber("/map", &transient_local_qos(1))?);
         }
         if let (Some(sub), None) = (&map_sub, &map) {
             map = sub.take()?;
@@ -223,16 +287,13 @@ fn drive_to_the_goal(memory: &std::path::Path) -> TestResult {
     assert_eq!(drive["reached"], true, "{report}");
 
     // Let the last commands land, then read where the base truly is.
-    let settle = Instant::now() + Duration::from_millis(500);
-    while Instant::now() < settle {
-        cmds.extend(drain(&cmd_sub)?);
-        truth.extend(drain(&truth_sub)?);
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    seen.take_for(Duration::from_millis(500), None)?;
+    seen.assert_stopped()?;
+    let (cmds, truth) = (&seen.cmds, &seen.truth);
     let goal = report["goal"].as_array().ok_or("goal")?;
     let g = |i: usize| goal[i].as_f64().ok_or("goal pose");
     let goal = Pose2::new(g(0)?, g(1)?, g(2)?);
-    let end = true_pose(&truth)?;
+    let end = true_pose(truth)?;
     let cfg = FollowerConfig::default();
     assert!(
         end.distance(&goal) <= cfg.goal_tolerance_m
@@ -243,17 +304,10 @@ fn drive_to_the_goal(memory: &std::path::Path) -> TestResult {
         end.distance(&begin) > 0.4,
         "the base drove: {begin:?} -> {end:?}"
     );
-    let at_rest = truth
-        .last()
-        .map(|t| t.twist.twist.linear.x.hypot(t.twist.twist.linear.y));
-    assert!(
-        at_rest.is_some_and(|v| v < 1e-3),
-        "the base is at rest: {at_rest:?}"
-    );
 
-    // Commands: within the follower's limits, and the last one is a stop.
+    // Commands: within the follower's limits (the last one is a stop, checked above).
     assert!(cmds.len() >= 20, "{} commands", cmds.len());
-    for c in &cmds {
+    for c in cmds {
         assert!(
             c.linear.x.hypot(c.linear.y) <= cfg.max_linear_mps + 1e-9,
             "{c:?}"
@@ -263,11 +317,6 @@ fn drive_to_the_goal(memory: &std::path::Path) -> TestResult {
             "{c:?}"
         );
     }
-    let last = cmds.last().ok_or("no command")?;
-    assert_eq!(
-        (last.linear.x, last.linear.y, last.angular.z),
-        (0.0, 0.0, 0.0)
-    );
 
     // /dovsg/path is the printed path; /map is latched, in the map frame, and free under it.
     let path = path.ok_or("no /dovsg/path")?;
@@ -355,60 +404,26 @@ fn interrupted_and_driverless(memory: &std::path::Path) -> TestResult {
     );
 
     // SIGINT while driving: the navigator stops the base and fails with the reason.
-    let mut robot = Process::spawn(
-        DOMAIN,
-        &["sim-robot", "--seed", "3", "--start", &start_arg, "--json"],
-    )?;
-    let mut node = Node::new("/dovsg_test", "observer", DOMAIN)?;
-    let truth_sub: Subscriber<Odometry> = node.subscriber("/sim/ground_truth", &reliable_qos())?;
-    let cmd_sub: Subscriber<Twist> = node.subscriber("/cmd_vel", &reliable_qos())?;
+    let mut robot = sim_robot(DOMAIN, &start_arg, &[])?;
+    let mut seen = Observer::new(DOMAIN)?;
     let mut nav = Process::spawn(DOMAIN, &drive_args)?;
-    let mut cmds: Vec<Twist> = Vec::new();
     let deadline = Instant::now() + TIMEOUT;
     // Interrupt once the base has been commanded for a while (it is then moving).
-    while cmds
-        .iter()
-        .filter(|c| c.linear.x != 0.0 || c.linear.y != 0.0)
-        .count()
-        < 20
-    {
+    while seen.moving_commands() < 20 {
         if Instant::now() > deadline || !nav.running()? {
             return Err("the navigator never drove".into());
         }
-        cmds.extend(drain(&cmd_sub)?);
+        seen.take()?;
         std::thread::sleep(Duration::from_millis(5));
     }
     nav.signal("INT")?;
-    // Keep taking while the navigator lives: RustDDS drops the unread samples of a writer
-    // whose participant has left.
-    let deadline = Instant::now() + TIMEOUT;
-    while nav.running()? && Instant::now() < deadline {
-        cmds.extend(drain(&cmd_sub)?);
-        std::thread::sleep(Duration::from_millis(2));
-    }
+    seen.take_for(TIMEOUT, Some(&mut nav))?;
     let out = nav.finish(TIMEOUT)?;
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("cancelled"), "{err}");
-    let settle = Instant::now() + Duration::from_millis(1500);
-    let mut truth = Vec::new();
-    while Instant::now() < settle {
-        cmds.extend(drain(&cmd_sub)?);
-        truth.extend(drain(&truth_sub)?);
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let last = cmds.last().ok_or("no command")?;
-    assert_eq!(
-        (last.linear.x, last.linear.y, last.angular.z),
-        (0.0, 0.0, 0.0)
-    );
-    let speed = truth
-        .last()
-        .map(|t| t.twist.twist.linear.x.hypot(t.twist.twist.linear.y));
-    assert!(
-        speed.is_some_and(|v| v < 1e-3),
-        "the base is at rest: {speed:?}"
-    );
+    seen.take_for(Duration::from_millis(1500), None)?;
+    seen.assert_stopped()?;
     robot.signal("TERM")?;
     let out = robot.finish(TIMEOUT)?;
     let sim: serde_json::Value = serde_json::from_slice(&out.stdout)?;
