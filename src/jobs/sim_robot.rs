@@ -10,6 +10,7 @@ use crate::robot::RobotError;
 use crate::robot::sim_robot::{SimRobotOptions, SimRobotReport, run_sim_robot};
 use crate::ros::{self, Node};
 use crate::sim::base::SimBaseConfig;
+use crate::sim::trajectory::{camera_link_from_optical, scan_loop};
 use std::sync::atomic::AtomicBool;
 
 /// Topic of the simulator's true base pose (nav_msgs/Odometry in `map`), by default.
@@ -44,11 +45,13 @@ impl Report for SimRobotReport {
 /// The floor pose of the last camera of home `seed`'s scan (where a robot that just scanned
 /// the home stands, and where `navigate` starts from a memory built from that scan).
 pub fn scan_end_pose(config: &Config, seed: u64) -> Result<Pose2, JobError> {
-    let plan = crate::sim::record::plan(seed, &config.sim)?;
-    let Some(last) = plan.scan.last() else {
+    // The scan of `sim::record::plan`, without rendering or planning the change levels.
+    let scene = crate::sim::generate::generate_home(seed, &config.sim)?;
+    let scan = scan_loop(&scene.room, config.sim.scan_frames as usize);
+    let Some(last) = scan.last() else {
         return Err(JobError::Robot(RobotError::NoStart { seed }));
     };
-    let map_from_optical = last.map_from_camera_link * plan.camera_link_from_optical;
+    let map_from_optical = last * camera_link_from_optical();
     Ok(super::navigate::floor_pose_of_camera(&map_from_optical))
 }
 

@@ -2,9 +2,9 @@
 //! transient-local) and `/dovsg/path` (nav_msgs/Path) publishers, in the REP-105 `map` frame.
 //! Pure conversions: the message structs of `msg` are plain data.
 
-use super::{NavGrid, Pose2};
+use super::{NavGrid, Pose2, Twist};
 use crate::msg::builtin_interfaces::Time;
-use crate::msg::geometry_msgs::{Point, Pose, PoseStamped, Quaternion};
+use crate::msg::geometry_msgs::{self, Point, Pose, PoseStamped, Quaternion, Vector3};
 use crate::msg::nav_msgs::{MapMetaData, OccupancyGrid, Path};
 use crate::msg::std_msgs::Header;
 
@@ -27,6 +27,29 @@ pub fn pose_msg(p: &Pose2) -> Pose {
             w: h.cos(),
         },
     }
+}
+
+/// A base-frame velocity as `geometry_msgs/Twist` (linear x, y; angular z; the rest 0).
+pub fn twist_msg(v: &Twist) -> geometry_msgs::Twist {
+    geometry_msgs::Twist {
+        linear: Vector3 {
+            x: v.vx,
+            y: v.vy,
+            z: 0.0,
+        },
+        angular: Vector3 {
+            x: 0.0,
+            y: 0.0,
+            z: v.wz,
+        },
+    }
+}
+
+/// The wall clock as a header stamp, nanoseconds since the epoch (0 before it).
+pub fn wall_stamp_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
 /// The floor pose of a `geometry_msgs/Pose`: x, y and the yaw of its orientation (the heading

@@ -3,9 +3,10 @@
 //! ranger_ros2 driver speaks them. The wall clock is the base's clock.
 
 use super::{Base, Odometry, RobotError};
-use crate::msg::geometry_msgs::{self, Vector3};
+use crate::msg::geometry_msgs;
 use crate::msg::nav_msgs;
-use crate::navigation::{Twist, messages::pose2_of_msg};
+use crate::navigation::Twist;
+use crate::navigation::messages::{pose2_of_msg, twist_msg};
 use crate::ros::{Node, Publisher, Subscriber, reliable_qos, sensor_qos};
 use std::time::{Duration, Instant};
 
@@ -57,18 +58,7 @@ impl Base for RosBase {
     }
 
     fn command(&mut self, cmd: Twist) -> Result<(), RobotError> {
-        self.cmd_vel.publish(geometry_msgs::Twist {
-            linear: Vector3 {
-                x: cmd.vx,
-                y: cmd.vy,
-                z: 0.0,
-            },
-            angular: Vector3 {
-                x: 0.0,
-                y: 0.0,
-                z: cmd.wz,
-            },
-        })?;
+        self.cmd_vel.publish(twist_msg(&cmd))?;
         Ok(())
     }
 

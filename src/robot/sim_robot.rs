@@ -16,12 +16,12 @@ use crate::msg::geometry_msgs::{
 use crate::msg::nav_msgs::Odometry;
 use crate::msg::std_msgs::Header;
 use crate::msg::tf2_msgs::TFMessage;
-use crate::navigation::messages::pose_msg;
+use crate::navigation::messages::{pose_msg, twist_msg, wall_stamp_ns};
 use crate::navigation::{Pose2, Twist};
 use crate::ros::{Node, Publisher, reliable_qos};
 use crate::sim::base::{SimBase, SimBaseConfig};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 /// Frames of the driver's messages (REP-105).
 pub const ODOM_FRAME: &str = "odom";
@@ -134,10 +134,7 @@ pub fn run_sim_robot(
 }
 
 fn wall_stamp() -> Time {
-    let ns = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
-    Time::from_nanos(ns)
+    Time::from_nanos(wall_stamp_ns())
 }
 
 /// `nav_msgs/Odometry` of `base_link` in `frame`, with the base-frame velocity.
@@ -153,18 +150,7 @@ fn odometry(stamp: Time, frame: &str, pose: &Pose2, v: &Twist) -> Odometry {
             covariance: [0.0; 36],
         },
         twist: TwistWithCovariance {
-            twist: geometry_msgs::Twist {
-                linear: Vector3 {
-                    x: v.vx,
-                    y: v.vy,
-                    z: 0.0,
-                },
-                angular: Vector3 {
-                    x: 0.0,
-                    y: 0.0,
-                    z: v.wz,
-                },
-            },
+            twist: twist_msg(v),
             covariance: [0.0; 36],
         },
     }

@@ -201,6 +201,20 @@ impl Observer {
     }
 }
 
+/// `dovsg navigate --drive` to `class` from `start`.
+fn drive_args<'a>(memory: &'a std::path::Path, class: &'a str, start: &'a str) -> Vec<&'a str> {
+    vec![
+        "navigate",
+        "--memory",
+        s(memory),
+        "--to",
+        class,
+        "--from",
+        start,
+        "--drive",
+    ]
+}
+
 /// `dovsg sim-robot` of home 3 at `start`.
 fn sim_robot(domain: u16, start: &str, extra: &[&str]) -> std::io::Result<Process> {
     let mut args = vec!["sim-robot", "--seed", "3", "--start", start, "--json"];
@@ -240,20 +254,9 @@ fn drive_to_the_goal(memory: &std::path::Path) -> TestResult {
     let begin = true_pose(&seen.truth)?;
     assert!(begin.distance(&start) < 1e-9, "sim-robot starts at --start");
 
-    let mut nav = Process::spawn(
-        DOMAIN,
-        &[
-            "navigate",
-            "--memory",
-            s(memory),
-            "--to",
-            &class,
-            "--from",
-            &start_arg,
-            "--drive",
-            "--json",
-        ],
-    )?;
+    let mut args = drive_args(memory, &class, &start_arg);
+    args.push("--json");
+    let mut nav = Process::spawn(DOMAIN, &args)?;
     let mut map: Option<OccupancyGrid> = None;
     let mut map_sub: Option<Subscriber<OccupancyGrid>> = None;
     let mut path: Option<Path> = None;
@@ -378,23 +381,14 @@ fn interrupted_and_driverless(memory: &std::path::Path) -> TestResult {
     const DOMAIN: u16 = 82;
     let (class, start) = target_and_start(memory)?;
     let start_arg = pose_arg(&start);
-    let drive_args = [
-        "navigate",
-        "--memory",
-        s(memory),
-        "--to",
-        &class,
-        "--from",
-        &start_arg,
-        "--drive",
-    ];
+    let drive_args = drive_args(memory, &class, &start_arg);
 
     // No base driver: a clear error, soon (the wait is configured down to 1 s).
     let dir = tempfile::tempdir()?;
     let cfg = dir.path().join("quick.toml");
     std::fs::write(&cfg, "[navigation.follower]\nfirst_odom_timeout_s = 1.0\n")?;
     let mut args: Vec<&str> = vec!["--config", s(&cfg)];
-    args.extend(drive_args);
+    args.extend(&drive_args);
     let out = Process::spawn(DOMAIN, &args)?.finish(TIMEOUT)?;
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");

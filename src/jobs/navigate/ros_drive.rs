@@ -5,12 +5,13 @@
 
 use super::NavigateError;
 use crate::config::Config;
+use crate::navigation::messages::wall_stamp_ns;
 use crate::navigation::{Follower, NavGrid, Pose2, Twist, drive, occupancy_grid_msg, path_msg};
 use crate::robot::{Base, RosBase};
 use crate::ros::{self, Node, transient_local_qos};
 use serde::Serialize;
 use std::sync::atomic::AtomicBool;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 /// How often the final stop is sent, and how far apart: a reliable sample sent just before
 /// the node goes away may never be acknowledged, so the stop is repeated for 0.25 s.
@@ -45,9 +46,7 @@ pub fn drive_over_ros(
     let domain_id = ros::domain_id_from_env(config.ros.domain_id)?;
     let topics = &config.topics;
     let mut node = Node::new("/dovsg", "navigator", domain_id)?;
-    let stamp = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
+    let stamp = wall_stamp_ns();
     // Writers keep their latest sample for late joiners (as map_server does).
     let map_pub = node.publisher(&topics.map, &transient_local_qos(1))?;
     map_pub.publish(occupancy_grid_msg(grid, false, stamp))?;
