@@ -105,7 +105,9 @@ pub struct DbscanConfig {
     /// their box comes within `attach_large_distance_m` (0 = off): the back and the seat of a
     /// chair under a table, split by the table top in the view.
     pub attach_large_share: f32,
-    /// See `attach_large_share`, metres.
+    /// See `attach_large_share`, metres. 0.5: the seat's edge under a table top and the back
+    /// above it lie 0.30-0.45 m apart (box gap) when seen in one view (seed 8: at 0.35 the
+    /// seat's piece was dropped and the chair mapped as its back's top strip).
     pub attach_large_distance_m: f32,
     /// Lower bound on eps when an object's fused voxels are denoised (not one detection's
     /// points), metres (0 = none). Not DovSG: the fused voxels hold faces seen head-on (every
@@ -125,7 +127,7 @@ impl Default for DbscanConfig {
             keep_all_below_points: 5,
             attach_distance_m: 0.05,
             attach_large_share: 0.2,
-            attach_large_distance_m: 0.35,
+            attach_large_distance_m: 0.5,
             fused_min_eps_m: 0.03,
         }
     }

@@ -24,6 +24,14 @@ pub struct AssociationConfig {
     /// voxels lies inside the larger one's box (a part of it seen later from another side,
     /// sharing no voxel with it). 0 turns this off.
     pub merge_nested_share: f32,
+    /// The merge pass also fuses two objects of one class whose voxels come within this
+    /// distance of each other (touch or nearly touch), metres, unless some keyframe showed
+    /// them as two detections at once (then they are two things side by side, like two
+    /// cabinets). The back of a chair pushed under a table shows above the top as a strip,
+    /// which a toy on the table splits into pieces that different views see (seed 9: two
+    /// strips 1 cm apart, each an extra chair). Two objects that were both mapped before an
+    /// update never fuse this way during it. 0 turns this off.
+    pub merge_touch_m: f32,
     /// Run the merge pass every this many keyframes (and once at the end of the scan).
     pub merge_every_keyframes: u32,
     /// Re-run DBSCAN denoising on every object every this many keyframes.
@@ -51,6 +59,7 @@ impl Default for AssociationConfig {
             delta_nn_m: 0.01,
             merge_similarity: 0.8,
             merge_nested_share: 0.9,
+            merge_touch_m: 0.05,
             merge_every_keyframes: 20,
             denoise_every_keyframes: 20,
             min_text_cosine: 0.65,
@@ -94,6 +103,7 @@ impl AssociationConfig {
             0.0,
             1.0,
         )?;
+        in_range("association.merge_touch_m", self.merge_touch_m, 0.0, 0.5)?;
         in_range(
             "association.merge_every_keyframes",
             self.merge_every_keyframes,

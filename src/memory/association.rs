@@ -157,9 +157,11 @@ pub fn merge_candidates(
     cfg: &AssociationConfig,
     involving: Option<&std::collections::BTreeSet<u32>>,
     part_classes: &[String],
+    touch: Option<&TouchEvidence>,
 ) -> Vec<(u32, u32, Similarity)> {
     let offsets = neighbour_offsets(cfg.delta_nn_m, voxel_size);
-    let margin = (cfg.delta_nn_m / voxel_size).ceil() as i32;
+    let touch_reach = (cfg.merge_touch_m / voxel_size).round() as i32;
+    let margin = (cfg.delta_nn_m.max(cfg.merge_touch_m) / voxel_size).ceil() as i32;
     let ids: Vec<u32> = objects.keys().copied().collect();
     let mut pairs = Vec::new();
     for (i, a) in ids.iter().enumerate() {
@@ -185,25 +187,22 @@ pub fn merge_candidates(
             let mut sim = similarity(small, large, &offsets, cfg);
             // A piece of one object seen later from another side (a chair under a table shows
             // its far legs to a new view) shares no voxels with what the map held, but lies
-            // inside its box: of one class, that is the same object.
-            let (sbox, lbox) = if oa.voxels.len() <= ob.voxels.len() {
-                (ba, bb)
-            } else {
-                (bb, ba)
-            };
-            if cfg.merge_nested_share > 0.0
-                && small.class == large.class
-                && boxes_overlap(sbox, lbox, 1)
-            {
-                let inside = small
-                    .voxels
-                    .keys()
-                    .filter(|k| (0..3).all(|i| lbox.0[i] - 1 <= k[i] && k[i] <= lbox.1[i] + 1))
-                    .count() as Real
-                    / small.voxels.len().max(1) as Real;
+            // inside its box: of one class, that is the same object. Either way round: the
+            // object with fewer voxels may have the larger box (a chair seen once whole, as
+            // its seat's edge under the table top and its back above it, holds fewer voxels
+            // than its back seen close up from then on).
+            if cfg.merge_nested_share > 0.0 && oa.class == ob.class && boxes_overlap(ba, bb, 1) {
+                let inside = nested_share(oa, bb).max(nested_share(ob, ba));
                 if inside >= cfg.merge_nested_share {
                     sim.total = sim.total.max(inside);
                 }
+            }
+            if sim.total <= cfg.merge_similarity
+                && let Some(ev) = touch
+                && touches(oa, ob, ev, touch_reach)
+            {
+                // Ranked below every pair that merges on similarity.
+                sim.total = cfg.merge_similarity.next_up();
             }
             if sim.total > cfg.merge_similarity {
                 pairs.push((*a, *b, sim));
@@ -226,6 +225,104 @@ pub fn merge_candidates(
         true
     });
     pairs
+}
+
+/// What the merge pass knows beyond the voxels, for the contact rule
+/// (`association.merge_touch_m`).
+#[derive(Clone, Debug, Default)]
+pub struct TouchEvidence {
+    /// Pairs (lower id first) that one keyframe showed as two detections: two objects.
+    pub distinct: std::collections::BTreeSet<(u32, u32)>,
+    /// Objects mapped before this build (an update): two of them never fuse by contact.
+    pub old: std::collections::BTreeSet<u32>,
+}
+
+impl TouchEvidence {
+    /// Records that one keyframe gave `a` and `b` a detection each.
+    pub fn seen_apart(&mut self, a: u32, b: u32) {
+        if a != b {
+            self.distinct.insert((a.min(b), a.max(b)));
+        }
+    }
+
+    /// `gone` was fused into `keep`: what was known of `gone` now holds for `keep`.
+    pub fn absorbed(&mut self, keep: u32, gone: u32) {
+        let renamed: Vec<(u32, u32)> = self
+            .distinct
+            .iter()
+            .filter(|p| p.0 == gone || p.1 == gone)
+            .copied()
+            .collect();
+        for p in renamed {
+            self.distinct.remove(&p);
+            let other = if p.0 == gone { p.1 } else { p.0 };
+            self.seen_apart(keep, other);
+        }
+        if self.old.remove(&gone) {
+            self.old.insert(keep);
+        }
+    }
+}
+
+/// Voxel pairs within `association.merge_touch_m` that make two pieces one object.
+const MIN_TOUCH_VOXELS: usize = 3;
+
+/// Two objects of one class whose voxels come within `reach` voxels of each other, never seen
+/// as two detections at once, not both mapped before an update: pieces of one object.
+fn touches(a: &MapObject, b: &MapObject, ev: &TouchEvidence, reach: i32) -> bool {
+    if reach <= 0
+        || a.class != b.class
+        || (ev.old.contains(&a.id) && ev.old.contains(&b.id))
+        || ev.distinct.contains(&(a.id.min(b.id), a.id.max(b.id)))
+    {
+        return false;
+    }
+    let (small, large) = if a.voxels.len() <= b.voxels.len() {
+        (a, b)
+    } else {
+        (b, a)
+    };
+    // The larger object's voxels by cells of `reach` voxels: a voxel within reach of another
+    // lies in one of the 27 cells around it.
+    let cell = |k: &VoxelKey| -> VoxelKey { std::array::from_fn(|i| k[i].div_euclid(reach)) };
+    let mut cells: BTreeMap<VoxelKey, Vec<VoxelKey>> = BTreeMap::new();
+    for k in large.voxels.keys() {
+        cells.entry(cell(k)).or_default().push(*k);
+    }
+    let r2 = i64::from(reach) * i64::from(reach);
+    let near = |k: &VoxelKey| {
+        let c = cell(k);
+        (-1..=1).any(|dx| {
+            (-1..=1).any(|dy| {
+                (-1..=1).any(|dz| {
+                    cells
+                        .get(&[c[0] + dx, c[1] + dy, c[2] + dz])
+                        .is_some_and(|ks| {
+                            ks.iter().any(|q| {
+                                (0..3).map(|i| i64::from(q[i] - k[i]).pow(2)).sum::<i64>() <= r2
+                            })
+                        })
+                })
+            })
+        })
+    };
+    small
+        .voxels
+        .keys()
+        .filter(|k| near(k))
+        .take(MIN_TOUCH_VOXELS)
+        .count()
+        >= MIN_TOUCH_VOXELS
+}
+
+/// The share of `object`'s voxels inside `bounds` grown by one voxel.
+fn nested_share(object: &MapObject, bounds: &KeyBox) -> Real {
+    let inside = object
+        .voxels
+        .keys()
+        .filter(|k| (0..3).all(|i| bounds.0[i] - 1 <= k[i] && k[i] <= bounds.1[i] + 1))
+        .count();
+    inside as Real / object.voxels.len().max(1) as Real
 }
 
 #[cfg(test)]
@@ -333,7 +430,7 @@ mod tests {
             .iter()
             .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
             .collect();
-        let pairs = merge_candidates(&objects, &boxes, 0.01, &cfg, None, &[]);
+        let pairs = merge_candidates(&objects, &boxes, 0.01, &cfg, None, &[], None);
         assert_eq!(
             pairs.len(),
             1,
@@ -365,7 +462,7 @@ mod tests {
                 .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
                 .collect()
         };
-        let pairs = merge_candidates(&objects, &boxes(&objects), 0.01, &cfg, None, &[]);
+        let pairs = merge_candidates(&objects, &boxes(&objects), 0.01, &cfg, None, &[], None);
         assert_eq!(
             pairs.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>(),
             vec![(1, 2)]
@@ -374,11 +471,125 @@ mod tests {
             merge_nested_share: 0.0,
             ..cfg.clone()
         };
-        assert!(merge_candidates(&objects, &boxes(&objects), 0.01, &off, None, &[]).is_empty());
+        assert!(
+            merge_candidates(&objects, &boxes(&objects), 0.01, &off, None, &[], None).is_empty()
+        );
         let mut other = leg;
         other.class = "bowl".into();
         objects.insert(2, other);
-        assert!(merge_candidates(&objects, &boxes(&objects), 0.01, &cfg, None, &[]).is_empty());
+        assert!(
+            merge_candidates(&objects, &boxes(&objects), 0.01, &cfg, None, &[], None).is_empty()
+        );
+    }
+
+    /// A chair seen once whole (its seat's edge under a table top and its back above it: few
+    /// voxels, a tall box) and then its back alone, close up (many voxels inside that box):
+    /// the piece with more voxels lies inside the box of the one with fewer, and they merge.
+    #[test]
+    fn a_piece_inside_the_box_of_an_object_with_fewer_voxels_merges() {
+        let cfg = AssociationConfig::default();
+        let back: Vec<VoxelKey> = (0..40)
+            .flat_map(|x| (80..90).map(move |z| [x, 0, z]))
+            .collect();
+        let whole: Vec<VoxelKey> = (0..40)
+            .map(|x| [x, 39, 45])
+            .chain((0..40).map(|x| [x, 0, 89]))
+            .collect();
+        let mut objects = BTreeMap::new();
+        objects.insert(1, obj(whole, vec![1.0, 0.0]));
+        let mut close = obj(back, vec![0.0, 1.0]);
+        close.text_feature = vec![1.0, 0.0];
+        objects.insert(2, close);
+        let boxes: BTreeMap<u32, KeyBox> = objects
+            .iter()
+            .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
+            .collect();
+        assert!(objects[&1].voxels.len() < objects[&2].voxels.len());
+        let pairs = merge_candidates(&objects, &boxes, 0.01, &cfg, None, &[], None);
+        assert_eq!(
+            pairs.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>(),
+            vec![(1, 2)]
+        );
+    }
+
+    /// Two strips of one chair's back (a toy on the table hid the middle from the views that
+    /// saw each): one empty voxel between them, of one class, never two detections in one
+    /// view: one object. (`pair(gap)` leaves `gap` empty voxels: 4 is 5 cm centre to centre.)
+    /// Seen apart by one keyframe, both mapped before an update, of two classes, farther than
+    /// `merge_touch_m`, or with the rule off, they stay two.
+    #[test]
+    fn pieces_that_touch_merge_unless_a_view_saw_them_apart() {
+        let cfg = AssociationConfig::default();
+        let strip = |x0: i32, feature: Vec<f32>, id: u32| {
+            let mut o = obj(
+                (x0..x0 + 20).flat_map(|x| (0..4).map(move |z| [x, 0, z])),
+                feature,
+            );
+            o.text_feature = vec![1.0, 0.0];
+            o.id = id;
+            o
+        };
+        let pair = |gap: i32, class_b: &str| {
+            let mut b = strip(20 + gap, vec![0.0, 1.0], 2);
+            b.class = class_b.into();
+            BTreeMap::from([(1, strip(0, vec![1.0, 0.0], 1)), (2, b)])
+        };
+        let merged =
+            |objects: &BTreeMap<u32, MapObject>, cfg: &AssociationConfig, ev: &TouchEvidence| {
+                let boxes: BTreeMap<u32, KeyBox> = objects
+                    .iter()
+                    .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
+                    .collect();
+                merge_candidates(objects, &boxes, 0.01, cfg, None, &[], Some(ev))
+                    .iter()
+                    .map(|p| (p.0, p.1))
+                    .collect::<Vec<_>>()
+            };
+        let none = TouchEvidence::default();
+        let touching = pair(1, "mug");
+        assert_eq!(merged(&touching, &cfg, &none), vec![(1, 2)]);
+        // Without the evidence (a caller that has none) the rule does not apply.
+        let boxes: BTreeMap<u32, KeyBox> = touching
+            .iter()
+            .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
+            .collect();
+        assert!(merge_candidates(&touching, &boxes, 0.01, &cfg, None, &[], None).is_empty());
+        let mut apart = TouchEvidence::default();
+        apart.seen_apart(2, 1);
+        assert!(merged(&touching, &cfg, &apart).is_empty());
+        let old = TouchEvidence {
+            old: [1, 2].into(),
+            ..Default::default()
+        };
+        assert!(merged(&touching, &cfg, &old).is_empty());
+        let one_old = TouchEvidence {
+            old: [1].into(),
+            ..Default::default()
+        };
+        assert_eq!(merged(&touching, &cfg, &one_old), vec![(1, 2)]);
+        assert!(merged(&pair(1, "bowl"), &cfg, &none).is_empty());
+        assert_eq!(merged(&pair(4, "mug"), &cfg, &none), vec![(1, 2)]);
+        assert!(merged(&pair(6, "mug"), &cfg, &none).is_empty());
+        let off = AssociationConfig {
+            merge_touch_m: 0.0,
+            ..cfg.clone()
+        };
+        assert!(merged(&touching, &off, &none).is_empty());
+    }
+
+    /// What was known of an absorbed object holds for the one that took it in.
+    #[test]
+    fn touch_evidence_follows_merges() {
+        let mut ev = TouchEvidence {
+            old: [2].into(),
+            ..Default::default()
+        };
+        ev.seen_apart(3, 2);
+        ev.seen_apart(2, 5);
+        ev.seen_apart(1, 1);
+        ev.absorbed(1, 2);
+        assert_eq!(ev.distinct, [(1, 3), (1, 5)].into());
+        assert_eq!(ev.old, [1].into());
     }
 
     /// A pen lying on a table: every pen voxel is within δ_nn of the table top and the colours

@@ -1,7 +1,7 @@
 //! The object map: every object of the memory, its id allocator, the floor alignment that was
 //! applied to the input poses, and the map-wide passes (merge, filter, voxel ownership).
 
-use super::association::{KeyBox, merge_candidates};
+use super::association::{KeyBox, TouchEvidence, merge_candidates};
 use super::object::{MapObject, VoxelKey};
 use super::scene_graph::ObjectGeometry;
 use crate::config::AssociationConfig;
@@ -95,6 +95,7 @@ impl ObjectMap {
         cfg: &AssociationConfig,
         involving: &BTreeSet<u32>,
         part_classes: &[String],
+        mut touch: Option<&mut TouchEvidence>,
     ) -> Vec<(u32, u32)> {
         let mut merges = Vec::new();
         let mut involving = involving.clone();
@@ -107,6 +108,7 @@ impl ObjectMap {
                 cfg,
                 Some(&involving),
                 part_classes,
+                touch.as_deref(),
             );
             if pairs.is_empty() {
                 return merges;
@@ -121,6 +123,9 @@ impl ObjectMap {
                     k.fuse(&g);
                     merges.push((keep, gone));
                     involving.insert(keep);
+                    if let Some(t) = touch.as_deref_mut() {
+                        t.absorbed(keep, gone);
+                    }
                 }
             }
         }
@@ -317,7 +322,7 @@ mod tests {
         let b = m.insert_new(obj("mug", &big, 1, 6, 0.5));
         let c = m.insert_new(obj("mug", &big[20..], 1, 1, 0.5));
         let all: BTreeSet<u32> = m.objects.keys().copied().collect();
-        let merges = m.merge_pass(&AssociationConfig::default(), &all, &[]);
+        let merges = m.merge_pass(&AssociationConfig::default(), &all, &[], None);
         assert_eq!(merges.len(), 2);
         assert!(merges.iter().all(|(keep, _)| *keep == a));
         assert_eq!(m.objects.keys().copied().collect::<Vec<_>>(), vec![a]);

@@ -3,7 +3,7 @@
 //! object, which is associated with the map (Eq. 3-6) and fused (Eq. 7); merge and denoise
 //! passes run periodically and once at the end.
 
-use super::association::{KeyBox, associate};
+use super::association::{KeyBox, TouchEvidence, associate};
 use super::map::{FilterCounts, ObjectMap};
 use super::object::{MapObject, Voxel, VoxelSet};
 use crate::config::Config;
@@ -79,6 +79,9 @@ pub struct MapBuilder<'c> {
     touched: std::collections::BTreeSet<u32>,
     /// Objects changed since the last denoise pass (each pass looks at these only).
     dirty: std::collections::BTreeSet<u32>,
+    /// Pairs of objects that one keyframe showed apart, and the objects the builder resumed
+    /// with: the merge pass's contact rule.
+    touch: TouchEvidence,
 }
 
 /// What a finished builder hands back.
@@ -101,18 +104,23 @@ impl<'c> MapBuilder<'c> {
             protected: Default::default(),
             touched: Default::default(),
             dirty: Default::default(),
+            touch: TouchEvidence::default(),
         }
     }
 
     /// A builder continuing an existing map (an update): new objects need
     /// `update.min_detections`, and existing objects are never filtered away here.
     pub fn resume(config: &'c Config, map: ObjectMap) -> Self {
-        let protected = map.objects.keys().copied().collect();
+        let protected: std::collections::BTreeSet<u32> = map.objects.keys().copied().collect();
         Self {
             config,
             map,
             stats: MappingStats::default(),
             min_detections: config.update.min_detections,
+            touch: TouchEvidence {
+                old: protected.clone(),
+                ..Default::default()
+            },
             protected,
             touched: Default::default(),
             dirty: Default::default(),
@@ -168,6 +176,8 @@ impl<'c> MapBuilder<'c> {
             &self.config.association,
             &self.config.scene_graph.part_classes,
         );
+        // The object each candidate went to, by class: two of one class are two objects.
+        let mut landed: Vec<(String, u32)> = Vec::with_capacity(candidates.len());
         for (cand, m) in candidates.into_iter().zip(matches) {
             tracing::trace!(
                 class = %cand.class,
@@ -179,15 +189,25 @@ impl<'c> MapBuilder<'c> {
             match m.and_then(|(id, _)| self.map.objects.get_mut(&id)) {
                 Some(obj) => {
                     obj.fuse(&cand);
+                    landed.push((cand.class.clone(), obj.id));
                     self.touched.insert(obj.id);
                     self.dirty.insert(obj.id);
                     self.stats.detections.associated += 1;
                 }
                 None => {
+                    let class = cand.class.clone();
                     let id = self.map.insert_new(cand);
+                    landed.push((class, id));
                     self.touched.insert(id);
                     self.dirty.insert(id);
                     self.stats.detections.new_objects += 1;
+                }
+            }
+        }
+        for (i, (class, a)) in landed.iter().enumerate() {
+            for (other, b) in &landed[i + 1..] {
+                if class == other {
+                    self.touch.seen_apart(*a, *b);
                 }
             }
         }
@@ -207,6 +227,7 @@ impl<'c> MapBuilder<'c> {
             &self.config.association,
             &self.touched,
             &self.config.scene_graph.part_classes,
+            Some(&mut self.touch),
         );
         self.stats.merges += merges.len();
         for (keep, gone) in merges {

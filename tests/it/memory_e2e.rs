@@ -138,13 +138,15 @@ fn memory_digest(memory: &Path) -> String {
 /// `store/` (issue 10), with the digest of `dovsg` at commit 4552ad2. The move must not change a
 /// byte; a deliberate change of behaviour updates these digests in the same commit and says
 /// why (re-pinned for issue 11: the merge pass fuses same-class pieces nested in an object's
-/// box, and updates remove absent voxels and remnants, carry parts with their fronts). The
+/// box, and updates remove absent voxels and remnants, carry parts with their fronts; and again
+/// when the merge pass learnt to fuse touching same-class pieces never seen apart and nested
+/// pieces either way round, and one detection keeps large clusters up to 0.5 m off). The
 /// bags are named relative to the homes' folder because the store records the bag's
 /// path as given.
 #[test]
 fn memory_matches_the_digest_made_before_the_layout_move() {
-    const BUILD: &str = "memory.sqlite:3325952:fddd9aa4 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:12220:6d0b50cd";
-    const UPDATE: &str = "memory.sqlite:5369856:8bb887bd keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:14392:9b02602a";
+    const BUILD: &str = "memory.sqlite:3330048:756d8074 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:12220:695dd1d4";
+    const UPDATE: &str = "memory.sqlite:5373952:d4db691a keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:14394:a80560fd";
     let homes_dir = homes().0.path();
     let home = homes()
         .1
