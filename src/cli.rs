@@ -267,6 +267,10 @@ pub struct EvalArgs {
     /// Also write the report as JSON to this file.
     #[arg(long)]
     pub json_out: Option<PathBuf>,
+    /// Seeds evaluated at once, each on its own thread (each seed's pipeline runs on about
+    /// one core; the report is the same, in seed order, whatever the number).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub jobs: u32,
     /// Measure grasps instead (issue 16): per home, a grasp of every mapped small object
     /// with the base at the navigation goal, checked against the true geometry.
     #[arg(long)]

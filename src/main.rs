@@ -184,6 +184,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 offline: args.model.offline,
                 quiet: args.quiet,
                 json_out: args.json_out.clone(),
+                jobs: args.jobs as usize,
             };
             if args.locate {
                 return emit(

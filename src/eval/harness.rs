@@ -39,6 +39,8 @@ pub struct EvalOptions {
     pub quiet: bool,
     /// Also write the report as JSON to this file.
     pub json_out: Option<PathBuf>,
+    /// Seeds evaluated at once (threads); 1 = one after the other.
+    pub jobs: usize,
 }
 
 /// Scores of one memory version against one true scene.
@@ -387,6 +389,55 @@ pub fn evaluate_seed(
     })
 }
 
+/// `run(seed)` for every seed of `opts`, on up to `opts.jobs` threads (each seed has its own
+/// work folder and shares nothing with the others). Results come back in seed order; the first
+/// error in seed order wins, and a failed seed stops the threads from taking new ones.
+pub fn run_seeds<T: Send>(
+    opts: &EvalOptions,
+    run: impl Fn(u64) -> Result<T, JobError> + Sync,
+) -> Result<Vec<T>, JobError> {
+    let jobs = opts.jobs.clamp(1, opts.seeds.len().max(1));
+    if jobs == 1 {
+        return opts.seeds.iter().map(|&s| run(s)).collect();
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let failed = std::sync::atomic::AtomicBool::new(false);
+    let slots: Vec<std::sync::Mutex<Option<Result<T, JobError>>>> = opts
+        .seeds
+        .iter()
+        .map(|_| std::sync::Mutex::new(None))
+        .collect();
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| {
+                while !failed.load(std::sync::atomic::Ordering::Relaxed) {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(&seed) = opts.seeds.get(i) else {
+                        break;
+                    };
+                    let result = run(seed);
+                    if result.is_err() {
+                        failed.store(true, std::sync::atomic::Ordering::Relaxed);
+                    }
+                    if let Ok(mut slot) = slots[i].lock() {
+                        *slot = Some(result);
+                    }
+                }
+            });
+        }
+    });
+    let mut out = Vec::with_capacity(slots.len());
+    for slot in slots {
+        match slot.into_inner().ok().flatten() {
+            Some(Ok(v)) => out.push(v),
+            Some(Err(e)) => return Err(e),
+            // A seed not taken after a failure: the failure's slot is returned when reached.
+            None => continue,
+        }
+    }
+    Ok(out)
+}
+
 /// Runs the evaluation over all seeds.
 pub fn evaluate(config: &Config, opts: &EvalOptions) -> Result<EvalReport, JobError> {
     let report = evaluate_seeds(config, opts)?;
@@ -407,10 +458,9 @@ impl crate::jobs::Report for EvalReport {
 }
 
 fn evaluate_seeds(config: &Config, opts: &EvalOptions) -> Result<EvalReport, JobError> {
-    let mut seeds = Vec::new();
-    for &seed in &opts.seeds {
-        seeds.push(evaluate_seed(config, opts, seed, &mut |_| Ok(()))?);
-    }
+    let seeds = run_seeds(opts, |seed| {
+        evaluate_seed(config, opts, seed, &mut |_| Ok(()))
+    })?;
     let mut levels = Vec::new();
     for l in ChangeLevel::ALL.iter().filter(|l| opts.levels.contains(l)) {
         let rs: Vec<&LevelResult> = seeds
@@ -594,5 +644,69 @@ impl EvalReport {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn opts(seeds: Vec<u64>, jobs: usize) -> EvalOptions {
+        EvalOptions {
+            seeds,
+            noise: NoiseSelection::default(),
+            levels: Vec::new(),
+            work: PathBuf::from("unused"),
+            frames: None,
+            offline: true,
+            quiet: true,
+            json_out: None,
+            jobs,
+        }
+    }
+
+    /// Seeds finish out of order on threads; the results come back in seed order, and every
+    /// seed ran exactly once.
+    #[test]
+    fn seeds_on_threads_come_back_in_seed_order() {
+        let seeds: Vec<u64> = (1..=9).collect();
+        let ran = std::sync::Mutex::new(Vec::new());
+        let out = run_seeds(&opts(seeds.clone(), 4), |s| {
+            // Early seeds take longest, so later ones finish first.
+            std::thread::sleep(std::time::Duration::from_millis(30 / s));
+            ran.lock()
+                .map_err(|_| JobError::PngFrame {
+                    frame: 0,
+                    frames: 0,
+                })?
+                .push(s);
+            Ok(s * 10)
+        })
+        .map_err(|e| e.to_string());
+        assert_eq!(out, Ok(seeds.iter().map(|s| s * 10).collect::<Vec<_>>()));
+        let mut ran = ran.into_inner().unwrap_or_default();
+        ran.sort();
+        assert_eq!(ran, seeds);
+    }
+
+    /// A failing seed fails the run with its own error, on one thread or several.
+    #[test]
+    fn a_failing_seed_fails_the_run_with_its_error() {
+        for jobs in [1, 3] {
+            let out = run_seeds(&opts((1..=6).collect(), jobs), |s| {
+                if s == 4 {
+                    Err(JobError::PngFrame {
+                        frame: s as usize,
+                        frames: 0,
+                    })
+                } else {
+                    Ok(s)
+                }
+            });
+            match out {
+                Err(JobError::PngFrame { frame: 4, .. }) => {}
+                other => panic!("jobs {jobs}: {other:?}"),
+            }
+        }
     }
 }

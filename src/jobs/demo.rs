@@ -44,6 +44,7 @@ pub fn run_demo(config: &Config, opts: &DemoOptions) -> Result<SeedResult, JobEr
         offline: opts.offline,
         quiet: false,
         json_out: None,
+        jobs: 1,
     };
     let bar = super::progress_bar(4, "demo", false);
     let mut previous: Option<(SceneGraphJson, ObjectMap)> = None;

@@ -76,6 +76,9 @@ fn eval_on_two_seeds_gives_the_pinned_scores() -> Result<(), Box<dyn std::error:
             "60",
             "--offline",
             "--quiet",
+            // Two seeds on two threads: the pins were made one seed after the other.
+            "--jobs",
+            "2",
         ])
         .arg("--work")
         .arg(dir.path().join("work"))
