@@ -380,15 +380,20 @@ fn lower_neighbours<'a, 'p>(
     })
 }
 
-/// Footprint cells of `obj` with some other object's voxels below its lowest point (for the
-/// floor fallback; computed only when no support was found).
-fn covered_below(obj: &Prepared<'_>, all: &[Prepared<'_>], s: Real) -> usize {
+/// Footprint cells of `obj` with some other object's voxels just below its lowest point, within
+/// `contact_m` (for the floor fallback; computed only when no support was found). Only what
+/// could touch it counts: a table top mapped without its legs has a chair's seat 0.15-0.25 m
+/// under it, which carries nothing of the table.
+fn covered_below(obj: &Prepared<'_>, all: &[Prepared<'_>], s: Real, contact_m: Real) -> usize {
     let mut cells: BTreeSet<[i32; 2]> = BTreeSet::new();
     for b in lower_neighbours(obj, all) {
         cells.extend(
             b.keys
                 .iter()
-                .filter(|k| (k[2] as Real - 0.5) * s < obj.min_z)
+                .filter(|k| {
+                    let (lo, hi) = ((k[2] as Real - 0.5) * s, (k[2] as Real + 0.5) * s);
+                    lo < obj.min_z && hi >= obj.min_z - contact_m
+                })
                 .map(|k| [k[0], k[1]])
                 .filter(|c| obj.footprint.cells.binary_search(c).is_ok()),
         );
@@ -441,10 +446,11 @@ fn on_edge(
         }),
         // Nothing in a home floats: an object with nothing under it stands on the floor on
         // parts the cameras never saw (a chair pushed under a table shows its seat and the top
-        // of its back, not its legs). Something under much of it (a box overhanging a table
-        // edge) is a support we cannot decide on: no edge. Lower confidence: contact unseen.
+        // of its back, not its legs). Something touching much of it from below (a box
+        // overhanging a table edge) is a support we cannot decide on: no edge. Lower
+        // confidence: contact unseen.
         None if cfg.unsupported_on_floor
-            && (covered_below(obj, all, s) as Real)
+            && (covered_below(obj, all, s, cfg.support_band_below_m) as Real)
                 < UNSUPPORTED_MAX_COVERED * obj.footprint.area_cells() as Real =>
         {
             Some(Edge {
@@ -645,6 +651,50 @@ mod tests {
         let g = SceneGraph::build(&objects, S, &SceneGraphConfig::default());
         assert_eq!(parent(&g, 2), Some((None, Relation::On)));
         assert_eq!(parent(&g, 1), Some((None, Relation::On)));
+    }
+
+    /// The other side of the same scene (seed 16): a table against a wall, mapped as its top
+    /// alone (the legs never seen), with a chair pushed under it whose seat lies under a fifth
+    /// of the top, 0.16 m below it. The seat carries nothing of the table: it stands on the
+    /// floor. A box whose bottom touches a table it overhangs stays without an edge
+    /// (`footprint_mostly_off_the_support_is_not_on_it`).
+    #[test]
+    fn table_top_over_a_chair_seat_is_on_the_floor() {
+        let top = solid([0, 0, 65], [70, 90, 77]);
+        let mut chair = solid([50, 20, 45], [92, 62, 49]); // seat: 20 of 70 cm under the top
+        chair.extend(solid([88, 20, 49], [92, 62, 91])); // back, beside the top
+        let objects = [
+            ObjectGeometry {
+                id: 1,
+                class: "table",
+                keys: &top,
+            },
+            ObjectGeometry {
+                id: 2,
+                class: "chair",
+                keys: &chair,
+            },
+        ];
+        let g = SceneGraph::build(&objects, S, &SceneGraphConfig::default());
+        assert_eq!(parent(&g, 1), Some((None, Relation::On)));
+        assert_eq!(g.edges[&1].confidence, 0.5, "contact unseen");
+        // The same seat 3 cm under the top touches it: no support can be decided.
+        let mut touching = solid([50, 20, 60], [92, 62, 64]);
+        touching.extend(solid([88, 20, 64], [92, 62, 91]));
+        let objects = [
+            ObjectGeometry {
+                id: 1,
+                class: "table",
+                keys: &top,
+            },
+            ObjectGeometry {
+                id: 2,
+                class: "chair",
+                keys: &touching,
+            },
+        ];
+        let g = SceneGraph::build(&objects, S, &SceneGraphConfig::default());
+        assert_eq!(parent(&g, 1), None);
     }
 
     #[test]
