@@ -22,7 +22,8 @@ pub struct Similarity {
 /// Integer offsets of the voxels whose centres lie within `radius_m` of a voxel centre.
 pub fn neighbour_offsets(radius_m: Real, voxel_size: Real) -> Vec<[i32; 3]> {
     let r = radius_m / voxel_size;
-    let n = r.floor() as i32;
+    // A radius a rounding error short of a whole number of voxels still reaches that voxel.
+    let n = (r + 1e-4).floor() as i32;
     let r2 = r * r + 1e-4; // a neighbour exactly at δ_nn counts (δ_nn = one voxel by default)
     let mut out = Vec::new();
     for dx in -n..=n {
@@ -52,15 +53,26 @@ pub fn geometric_overlap(detection: &VoxelSet, object: &VoxelSet, offsets: &[[i3
     if detection.is_empty() {
         return 0.0;
     }
-    let near = detection
+    count_near(detection, object, offsets, usize::MAX) as Real / detection.len() as Real
+}
+
+/// How many of `detection`'s voxels have a voxel of `object` within the offsets, counting up
+/// to `limit` (a caller that needs only "at least n" stops there).
+fn count_near(
+    detection: &VoxelSet,
+    object: &VoxelSet,
+    offsets: &[[i32; 3]],
+    limit: usize,
+) -> usize {
+    detection
         .keys()
         .filter(|k| {
             offsets
                 .iter()
                 .any(|o| object.contains_key(&[k[0] + o[0], k[1] + o[1], k[2] + o[2]]))
         })
-        .count();
-    near as Real / detection.len() as Real
+        .take(limit)
+        .count()
 }
 
 /// Eq. 3-6 for one pair.
@@ -160,7 +172,11 @@ pub fn merge_candidates(
     touch: Option<&TouchEvidence>,
 ) -> Vec<(u32, u32, Similarity)> {
     let offsets = neighbour_offsets(cfg.delta_nn_m, voxel_size);
-    let touch_reach = (cfg.merge_touch_m / voxel_size).round() as i32;
+    let touch_offsets = if touch.is_some() && cfg.merge_touch_m > 0.0 {
+        neighbour_offsets(cfg.merge_touch_m, voxel_size)
+    } else {
+        Vec::new()
+    };
     let margin = (cfg.delta_nn_m.max(cfg.merge_touch_m) / voxel_size).ceil() as i32;
     let ids: Vec<u32> = objects.keys().copied().collect();
     let mut pairs = Vec::new();
@@ -199,7 +215,7 @@ pub fn merge_candidates(
             }
             if sim.total <= cfg.merge_similarity
                 && let Some(ev) = touch
-                && touches(oa, ob, ev, touch_reach)
+                && touches(oa, ob, ev, &touch_offsets)
             {
                 // Ranked below every pair that merges on similarity.
                 sim.total = cfg.merge_similarity.next_up();
@@ -267,10 +283,11 @@ impl TouchEvidence {
 /// Voxel pairs within `association.merge_touch_m` that make two pieces one object.
 const MIN_TOUCH_VOXELS: usize = 3;
 
-/// Two objects of one class whose voxels come within `reach` voxels of each other, never seen
-/// as two detections at once, not both mapped before an update: pieces of one object.
-fn touches(a: &MapObject, b: &MapObject, ev: &TouchEvidence, reach: i32) -> bool {
-    if reach <= 0
+/// Two objects of one class with voxels within the `offsets` (`merge_touch_m`) of each other,
+/// never seen as two detections at once, not both mapped before an update: pieces of one
+/// object.
+fn touches(a: &MapObject, b: &MapObject, ev: &TouchEvidence, offsets: &[[i32; 3]]) -> bool {
+    if offsets.is_empty()
         || a.class != b.class
         || (ev.old.contains(&a.id) && ev.old.contains(&b.id))
         || ev.distinct.contains(&(a.id.min(b.id), a.id.max(b.id)))
@@ -282,37 +299,7 @@ fn touches(a: &MapObject, b: &MapObject, ev: &TouchEvidence, reach: i32) -> bool
     } else {
         (b, a)
     };
-    // The larger object's voxels by cells of `reach` voxels: a voxel within reach of another
-    // lies in one of the 27 cells around it.
-    let cell = |k: &VoxelKey| -> VoxelKey { std::array::from_fn(|i| k[i].div_euclid(reach)) };
-    let mut cells: BTreeMap<VoxelKey, Vec<VoxelKey>> = BTreeMap::new();
-    for k in large.voxels.keys() {
-        cells.entry(cell(k)).or_default().push(*k);
-    }
-    let r2 = i64::from(reach) * i64::from(reach);
-    let near = |k: &VoxelKey| {
-        let c = cell(k);
-        (-1..=1).any(|dx| {
-            (-1..=1).any(|dy| {
-                (-1..=1).any(|dz| {
-                    cells
-                        .get(&[c[0] + dx, c[1] + dy, c[2] + dz])
-                        .is_some_and(|ks| {
-                            ks.iter().any(|q| {
-                                (0..3).map(|i| i64::from(q[i] - k[i]).pow(2)).sum::<i64>() <= r2
-                            })
-                        })
-                })
-            })
-        })
-    };
-    small
-        .voxels
-        .keys()
-        .filter(|k| near(k))
-        .take(MIN_TOUCH_VOXELS)
-        .count()
-        >= MIN_TOUCH_VOXELS
+    count_near(&small.voxels, &large.voxels, offsets, MIN_TOUCH_VOXELS) >= MIN_TOUCH_VOXELS
 }
 
 /// The share of `object`'s voxels inside `bounds` grown by one voxel.

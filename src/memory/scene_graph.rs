@@ -661,40 +661,33 @@ mod tests {
     #[test]
     fn table_top_over_a_chair_seat_is_on_the_floor() {
         let top = solid([0, 0, 65], [70, 90, 77]);
+        let table_edge = |chair: &[VoxelKey]| {
+            let objects = [
+                ObjectGeometry {
+                    id: 1,
+                    class: "table",
+                    keys: &top,
+                },
+                ObjectGeometry {
+                    id: 2,
+                    class: "chair",
+                    keys: chair,
+                },
+            ];
+            let g = SceneGraph::build(&objects, S, &SceneGraphConfig::default());
+            (parent(&g, 1), g.edges.get(&1).map(|e| e.confidence))
+        };
         let mut chair = solid([50, 20, 45], [92, 62, 49]); // seat: 20 of 70 cm under the top
         chair.extend(solid([88, 20, 49], [92, 62, 91])); // back, beside the top
-        let objects = [
-            ObjectGeometry {
-                id: 1,
-                class: "table",
-                keys: &top,
-            },
-            ObjectGeometry {
-                id: 2,
-                class: "chair",
-                keys: &chair,
-            },
-        ];
-        let g = SceneGraph::build(&objects, S, &SceneGraphConfig::default());
-        assert_eq!(parent(&g, 1), Some((None, Relation::On)));
-        assert_eq!(g.edges[&1].confidence, 0.5, "contact unseen");
+        assert_eq!(
+            table_edge(&chair),
+            (Some((None, Relation::On)), Some(0.5)),
+            "on the floor, contact unseen"
+        );
         // The same seat 3 cm under the top touches it: no support can be decided.
         let mut touching = solid([50, 20, 60], [92, 62, 64]);
         touching.extend(solid([88, 20, 64], [92, 62, 91]));
-        let objects = [
-            ObjectGeometry {
-                id: 1,
-                class: "table",
-                keys: &top,
-            },
-            ObjectGeometry {
-                id: 2,
-                class: "chair",
-                keys: &touching,
-            },
-        ];
-        let g = SceneGraph::build(&objects, S, &SceneGraphConfig::default());
-        assert_eq!(parent(&g, 1), None);
+        assert_eq!(table_edge(&touching), (None, None));
     }
 
     #[test]
