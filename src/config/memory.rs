@@ -43,6 +43,22 @@ pub struct AssociationConfig {
     /// 0.65 keeps near-synonyms together (MiniLM: mug·cup 0.71) and separates the rest
     /// (cabinet·drawer 0.59, shelf·table 0.47); exact class-name features give 1 or 0.
     pub min_text_cosine: f32,
+    /// Label history: a detection (or an object, in the merge pass) that lies on an object
+    /// with at least this share of its voxels (Eq. 3; 0 turns the rule off) ...
+    pub relabel_min_overlap: f32,
+    /// ... and covers at least this share of that object's voxels is the same thing seen
+    /// under another label: it passes the text gate (`min_text_cosine`), Eq. 6 decides, and
+    /// the object's class stays the majority of its votes. A detector that now and then calls
+    /// a table a cabinet otherwise starts a second object on every table it confuses (with
+    /// label noise, most extra scan objects). A pen on a table lies on it but covers a sliver
+    /// of it, and keeps its own object. In the merge pass the share is waived when the larger
+    /// object's votes already hold the smaller one's class.
+    pub relabel_min_share: f32,
+    /// ... while the less voted of the two classes keeps at most this share of their votes
+    /// together. A detector confuses a class now and then (a few votes in twenty); an object
+    /// that under-segmented masks fused with its neighbour keeps drawing its own label, and
+    /// stays its own object (a mug beside a box, ten votes each).
+    pub relabel_max_vote_share: f32,
     /// Objects with fewer voxels are dropped at the end of a build.
     pub min_voxels: u32,
     /// Objects with fewer fused detections are dropped at the end of a scan.
@@ -63,6 +79,9 @@ impl Default for AssociationConfig {
             merge_every_keyframes: 20,
             denoise_every_keyframes: 20,
             min_text_cosine: 0.65,
+            relabel_min_overlap: 0.8,
+            relabel_min_share: 0.3,
+            relabel_max_vote_share: 0.25,
             min_voxels: 10,
             min_detections: 3,
         }
@@ -88,6 +107,24 @@ impl AssociationConfig {
             "association.min_text_cosine",
             self.min_text_cosine,
             -1.0,
+            1.0,
+        )?;
+        in_range(
+            "association.relabel_min_overlap",
+            self.relabel_min_overlap,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "association.relabel_min_share",
+            self.relabel_min_share,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "association.relabel_max_vote_share",
+            self.relabel_max_vote_share,
+            0.0,
             1.0,
         )?;
         positive("association.delta_nn_m", self.delta_nn_m)?;
@@ -142,6 +179,11 @@ pub struct SceneGraphConfig {
     pub belong_radius_m: f32,
     /// "A inside C" needs more than this fraction of A's voxels inside C's convex hull.
     pub inside_min_fraction: f32,
+    /// ... and A's top voxel this far under C's top surface (C's highest voxel layer once the
+    /// 1 % of its voxels that depth noise scatters above it are left out), metres. Not in the
+    /// paper: a pen or phone lying on a cabinet sinks into the two voxel layers a noisy top
+    /// becomes, and into the hull that stray voxels above it span.
+    pub inside_below_top_m: f32,
     /// Classes that are containers even without a part child.
     pub container_classes: Vec<String>,
 }
@@ -157,6 +199,7 @@ impl Default for SceneGraphConfig {
             part_classes: vec!["handle".to_string()],
             belong_radius_m: 0.1,
             inside_min_fraction: 0.95,
+            inside_below_top_m: 0.02,
             container_classes: ["cabinet", "drawer", "fridge"].map(String::from).to_vec(),
         }
     }
@@ -187,6 +230,12 @@ impl SceneGraphConfig {
         in_range(
             "scene_graph.inside_min_fraction",
             self.inside_min_fraction,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "scene_graph.inside_below_top_m",
+            self.inside_below_top_m,
             0.0,
             1.0,
         )?;

@@ -123,10 +123,17 @@ pub fn associate(
                 let Some(obj_box) = object_boxes.get(id) else {
                     continue;
                 };
-                if !boxes_overlap(det_box, obj_box, margin) || !same_kind_of_thing(det, obj, cfg) {
+                if !boxes_overlap(det_box, obj_box, margin) {
+                    continue;
+                }
+                let same_kind = same_kind_of_thing(det, obj, cfg);
+                if !same_kind && !may_be_relabelled(det, obj, offsets.len(), false, cfg) {
                     continue;
                 }
                 let sim = similarity(det, obj, &offsets, cfg);
+                if !same_kind && !seen_under_another_label(det, obj, sim.geometric, false, cfg) {
+                    continue;
+                }
                 if best.is_none_or(|(_, b)| sim.total > b.total) {
                     best = Some((*id, sim));
                 }
@@ -156,6 +163,57 @@ fn same_kind_of_thing(a: &MapObject, b: &MapObject, cfg: &AssociationConfig) -> 
         || ta.is_empty()
         || ta.len() != tb.len()
         || 2.0 * normalized_cosine(ta, tb) - 1.0 >= cfg.min_text_cosine
+}
+
+/// A cheap bound: whether `piece` can reach the label-history rule's overlap (and, outside
+/// the merge pass, its share) on `object` at all, before Eq. 3 is computed for a pair the
+/// text gate separates (a table detection against each pen on it). Each object voxel is near
+/// at most `neighbours` piece voxels, and no more piece voxels are near than there are.
+fn may_be_relabelled(
+    piece: &MapObject,
+    object: &MapObject,
+    neighbours: usize,
+    merging: bool,
+    cfg: &AssociationConfig,
+) -> bool {
+    let (p, o) = (piece.voxels.len() as Real, object.voxels.len() as Real);
+    cfg.relabel_min_overlap > 0.0
+        && p * cfg.relabel_min_overlap <= neighbours as Real * o
+        && (merging || p >= cfg.relabel_min_share * o)
+}
+
+/// The label-history rule (`association.relabel_min_overlap`, `relabel_min_share`): `piece`
+/// lies on `object` (Eq. 3 share `geometric`) and covers enough of it to be the same thing
+/// under another label. In the merge pass (`merging`) an object whose votes already hold the
+/// piece's label needs no share: the detector was seen calling it that.
+fn seen_under_another_label(
+    piece: &MapObject,
+    object: &MapObject,
+    geometric: Real,
+    merging: bool,
+    cfg: &AssociationConfig,
+) -> bool {
+    if cfg.relabel_min_overlap <= 0.0 || geometric < cfg.relabel_min_overlap {
+        return false;
+    }
+    let near = geometric * piece.voxels.len() as Real;
+    let covers = near >= cfg.relabel_min_share * object.voxels.len() as Real
+        || (merging
+            && (object.class_votes.contains_key(&piece.class)
+                || piece.class_votes.contains_key(&object.class)));
+    covers && minority_votes_share(piece, object) <= cfg.relabel_max_vote_share
+}
+
+/// Of the votes the two would hold together, the share of the less voted of their two classes:
+/// a detector that confuses a class now and then leaves few of them (5 % in the simulator);
+/// two things fused by under-segmented masks each bring their own many.
+fn minority_votes_share(a: &MapObject, b: &MapObject) -> Real {
+    let votes = |class: &str| {
+        a.class_votes.get(class).copied().unwrap_or(0)
+            + b.class_votes.get(class).copied().unwrap_or(0)
+    };
+    let total: u32 = a.class_votes.values().chain(b.class_votes.values()).sum();
+    votes(&a.class).min(votes(&b.class)) as Real / total.max(1) as Real
 }
 
 /// Pairs of objects that the merge pass should fuse: their similarity (geometric part taken
@@ -192,7 +250,7 @@ pub fn merge_candidates(
                 continue;
             }
             let (oa, ob) = (&objects[a], &objects[b]);
-            if !compatible(oa, ob, part_classes) || !same_kind_of_thing(oa, ob, cfg) {
+            if !compatible(oa, ob, part_classes) {
                 continue;
             }
             let (small, large) = if oa.voxels.len() <= ob.voxels.len() {
@@ -200,7 +258,14 @@ pub fn merge_candidates(
             } else {
                 (ob, oa)
             };
+            let same_kind = same_kind_of_thing(oa, ob, cfg);
+            if !same_kind && !may_be_relabelled(small, large, offsets.len(), true, cfg) {
+                continue;
+            }
             let mut sim = similarity(small, large, &offsets, cfg);
+            if !same_kind && !seen_under_another_label(small, large, sim.geometric, true, cfg) {
+                continue;
+            }
             // A piece of one object seen later from another side (a chair under a table shows
             // its far legs to a new view) shares no voxels with what the map held, but lies
             // inside its box: of one class, that is the same object. Either way round: the
@@ -610,5 +675,118 @@ mod tests {
             .map(|(_, s)| s)
             .expect("Eq. 6 alone joins the pen to the table");
         assert_eq!(s.geometric, 1.0);
+    }
+
+    fn labelled(mut o: MapObject, class: &str, text: Vec<f32>) -> MapObject {
+        o.class = class.into();
+        o.class_votes = BTreeMap::from([(class.into(), 1)]);
+        o.text_feature = text;
+        o
+    }
+
+    fn table_top() -> MapObject {
+        let top: Vec<VoxelKey> = (0..20)
+            .flat_map(|x| (0..20).map(move |y| [x, y, 0]))
+            .collect();
+        let mut table = labelled(obj(top, vec![1.0, 0.0]), "table", vec![1.0, 0.0, 0.0]);
+        table.class_votes.insert("table".into(), 20);
+        table
+    }
+
+    /// Label history: a detector that calls half of a table top a cabinet saw the table; a
+    /// pen on it, or a sliver of the top under another label, did not.
+    #[test]
+    fn a_table_called_a_cabinet_joins_the_table() {
+        let mut cfg = AssociationConfig::default();
+        let objects = BTreeMap::from([(1, table_top())]);
+        let boxes: BTreeMap<u32, KeyBox> = objects
+            .iter()
+            .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
+            .collect();
+        let cabinet = |rows: i32| {
+            let keys: Vec<VoxelKey> = (0..rows)
+                .flat_map(|x| (0..20).map(move |y| [x, y, 0]))
+                .collect();
+            labelled(obj(keys, vec![1.0, 0.0]), "cabinet", vec![0.0, 0.0, 1.0])
+        };
+        let pen = labelled(
+            obj((5..15).map(|x| [x, 10, 1]), vec![1.0, 0.0]),
+            "pen",
+            vec![0.0, 1.0, 0.0],
+        );
+        // Half the top (share 0.5), a fifth of it (0.2, below relabel_min_share 0.3), the pen.
+        let dets = vec![cabinet(10), cabinet(4), pen];
+        let det_boxes: Vec<Option<KeyBox>> = dets.iter().map(|d| d.key_bounds()).collect();
+        let out = associate(&dets, &det_boxes, &objects, &boxes, 0.01, &cfg, &[]);
+        let s = out[0].map(|(_, s)| s).expect("half the top is the table");
+        assert_eq!(s.geometric, 1.0);
+        assert_eq!(
+            out[1], None,
+            "a fifth of the top under another label is not"
+        );
+        assert_eq!(out[2], None, "the pen keeps its own object");
+        cfg.relabel_min_overlap = 0.0; // off
+        let out = associate(&dets, &det_boxes, &objects, &boxes, 0.01, &cfg, &[]);
+        assert_eq!(
+            out[0], None,
+            "without the rule the text gate separates them"
+        );
+        // A detection that only half lies on the table is not the table either.
+        cfg.relabel_min_overlap = 0.8;
+        let half_off: Vec<VoxelKey> = (10..30)
+            .flat_map(|x| (0..20).map(move |y| [x, y, 0]))
+            .collect();
+        let dets = vec![labelled(
+            obj(half_off, vec![1.0, 0.0]),
+            "cabinet",
+            vec![0.0, 0.0, 1.0],
+        )];
+        let det_boxes: Vec<Option<KeyBox>> = dets.iter().map(|d| d.key_bounds()).collect();
+        let out = associate(&dets, &det_boxes, &objects, &boxes, 0.01, &cfg, &[]);
+        assert_eq!(out[0], None);
+        // A table that has been called a cabinet six times in 26 is two things: one more
+        // "cabinet" would hold more than relabel_max_vote_share of the votes.
+        let mut often_cabinet = table_top();
+        often_cabinet.class_votes.insert("cabinet".into(), 6);
+        let objects = BTreeMap::from([(1, often_cabinet)]);
+        let dets = vec![cabinet(10)];
+        let det_boxes: Vec<Option<KeyBox>> = dets.iter().map(|d| d.key_bounds()).collect();
+        let out = associate(&dets, &det_boxes, &objects, &boxes, 0.01, &cfg, &[]);
+        assert_eq!(out[0], None);
+    }
+
+    /// In the merge pass, a "cabinet" object lying on a table whose votes already say
+    /// "cabinet" is that table, however small a share of it; without that history it needs
+    /// the share.
+    #[test]
+    fn merge_pass_weighs_the_label_history() {
+        let cfg = AssociationConfig::default();
+        let sliver: Vec<VoxelKey> = (0..4)
+            .flat_map(|x| (0..20).map(move |y| [x, y, 0]))
+            .collect();
+        let mut cabinet = labelled(obj(sliver, vec![1.0, 0.0]), "cabinet", vec![0.0, 0.0, 1.0]);
+        cabinet.class_votes.insert("cabinet".into(), 3);
+        cabinet.id = 2;
+        let mut table = table_top();
+        table.id = 1;
+        let run = |table: &MapObject, cabinet: &MapObject| {
+            let objects = BTreeMap::from([(1, table.clone()), (2, cabinet.clone())]);
+            let boxes: BTreeMap<u32, KeyBox> = objects
+                .iter()
+                .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
+                .collect();
+            merge_candidates(&objects, &boxes, 0.01, &cfg, None, &[], None)
+        };
+        assert!(
+            run(&table, &cabinet).is_empty(),
+            "a fifth of the top, no history"
+        );
+        table.class_votes.insert("cabinet".into(), 2);
+        let pairs = run(&table, &cabinet);
+        assert_eq!(pairs.len(), 1);
+        assert_eq!((pairs[0].0, pairs[0].1), (1, 2));
+        // A "cabinet" with many votes of its own is its own object (2 + 10 of 32 votes).
+        cabinet.class_votes.insert("cabinet".into(), 10);
+        assert!(run(&table, &cabinet).is_empty(), "two things side by side");
     }
 }

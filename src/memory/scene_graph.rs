@@ -78,7 +78,30 @@ struct Prepared<'a> {
     min_z: Real,
     aabb_min: Point3,
     aabb_max: Point3,
+    /// Height of the top layer that holds all but `TOP_STRAY_SHARE` of the voxels (voxel
+    /// centres, metres): the top surface without the few voxels depth noise scatters above it.
+    top_z: Real,
     footprint: Footprint,
+}
+
+/// The share of an object's voxels that may lie above its `top_z`.
+const TOP_STRAY_SHARE: f64 = 0.01;
+
+/// See `Prepared::top_z`.
+fn robust_top_key(keys: &[VoxelKey]) -> i32 {
+    let mut heights: BTreeMap<i32, usize> = BTreeMap::new();
+    for k in keys {
+        *heights.entry(k[2]).or_default() += 1;
+    }
+    let stray = (TOP_STRAY_SHARE * keys.len() as f64).floor() as usize;
+    let mut above = 0;
+    for (z, n) in heights.iter().rev() {
+        above += n;
+        if above > stray {
+            return *z;
+        }
+    }
+    heights.keys().next().copied().unwrap_or(0)
 }
 
 impl SceneGraph {
@@ -253,6 +276,7 @@ fn prepare<'a>(o: &ObjectGeometry<'a>, s: Real, cfg: &SceneGraphConfig) -> Prepa
             hi[1] as Real * s + h,
             hi[2] as Real * s + h,
         ),
+        top_z: robust_top_key(o.keys) as Real * s,
         footprint: Footprint::of_keys(o.keys),
     }
 }
@@ -320,7 +344,8 @@ fn hull_of(keys: &[VoxelKey], s: Real) -> Option<ConvexPolyhedron> {
 }
 
 /// "inside": more than `inside_min_fraction` of the object's voxels lie in a container's
-/// convex hull (within half a voxel, since hulls are of voxel centres). The smallest such
+/// convex hull (within half a voxel, since hulls are of voxel centres), and its top lies
+/// `inside_below_top_m` under the container's top surface. The smallest such
 /// container wins (a box inside a cabinet inside a room-sized shelf is inside the box).
 fn inside_edge(
     obj: &Prepared<'_>,
@@ -338,7 +363,10 @@ fn inside_edge(
         // Cheap reject: the object's box must lie within the container's box.
         let inside_box = (0..3)
             .all(|i| obj.aabb_min[i] >= c.aabb_min[i] - s && obj.aabb_max[i] <= c.aabb_max[i] + s);
-        if !inside_box || obj.keys.len() >= c.keys.len() {
+        // Inside lies under the container's top surface; a flat thing lying on a noisy top
+        // sinks into it and into the hull of the voxels scattered above it.
+        let under_top = obj.aabb_max.z - 0.5 * s <= c.top_z - cfg.inside_below_top_m + 1e-6;
+        if !inside_box || !under_top || obj.keys.len() >= c.keys.len() {
             continue;
         }
         let inside = obj
@@ -557,6 +585,29 @@ mod tests {
 
     fn parent(g: &SceneGraph, child: u32) -> Option<(Option<u32>, Relation)> {
         g.edges.get(&child).map(|e| (e.parent, e.relation))
+    }
+
+    /// Depth noise thickens a cabinet's top into two layers with a few voxels above them; a
+    /// phone lying on it sinks into that skin and into the hull the stray voxels span. It lies
+    /// on the cabinet, not inside (seeds 3, 7, 13, 16, 18-20 with depth noise).
+    #[test]
+    fn a_phone_sunk_into_a_noisy_cabinet_top_is_on_it() {
+        let mut cabinet = shell([200, 0, 0], [260, 40, 80]);
+        cabinet.extend(solid([200, 0, 80], [260, 40, 81]));
+        cabinet.extend([[200, 0, 81], [259, 0, 81], [200, 39, 81], [259, 39, 81]]);
+        let phone = solid([205, 5, 79], [215, 12, 81]);
+        let inner_box = solid([210, 10, 41], [230, 30, 55]);
+        let scene = Scene {
+            objects: vec![
+                (6, "cabinet", cabinet),
+                (8, "box", inner_box),
+                (10, "phone", phone),
+            ],
+        };
+        let cfg = SceneGraphConfig::default();
+        let g = SceneGraph::build(&scene.geometry(), S, &cfg);
+        assert_eq!(parent(&g, 10), Some((Some(6), Relation::On)));
+        assert_eq!(parent(&g, 8), Some((Some(6), Relation::Inside)));
     }
 
     #[test]
