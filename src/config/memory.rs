@@ -63,6 +63,14 @@ pub struct AssociationConfig {
     pub min_voxels: u32,
     /// Objects with fewer fused detections are dropped at the end of a scan.
     pub min_detections: u32,
+    /// ... or this many, for an object that lies on no other object (less than
+    /// `lone_max_overlap` of its voxels within δ_nn of another's). A scan passes a plate on
+    /// the floor in two keyframes (seeds 2, 8, 17, 101, 103, 110: small objects on the floor
+    /// or low shelves never mapped); two detections lying on a table are more likely the
+    /// table under a wrong label. Equal to `min_detections` turns this off.
+    pub min_detections_lone: u32,
+    /// See `min_detections_lone`.
+    pub lone_max_overlap: f32,
 }
 
 impl Default for AssociationConfig {
@@ -84,6 +92,8 @@ impl Default for AssociationConfig {
             relabel_max_vote_share: 0.25,
             min_voxels: 10,
             min_detections: 3,
+            min_detections_lone: 2,
+            lone_max_overlap: 0.5,
         }
     }
 }
@@ -154,6 +164,21 @@ impl AssociationConfig {
             1e6,
         )?;
         in_range("association.min_detections", self.min_detections, 1.0, 1e6)?;
+        if self.min_detections_lone < 1 || self.min_detections_lone > self.min_detections {
+            return Err(invalid(
+                "association.min_detections_lone",
+                format!(
+                    "must lie in 1..=association.min_detections ({}), got {}",
+                    self.min_detections, self.min_detections_lone
+                ),
+            ));
+        }
+        in_range(
+            "association.lone_max_overlap",
+            self.lone_max_overlap,
+            0.0,
+            1.0,
+        )?;
         Ok(())
     }
 }

@@ -1,7 +1,9 @@
 //! The object map: every object of the memory, its id allocator, the floor alignment that was
 //! applied to the input poses, and the map-wide passes (merge, filter, voxel ownership).
 
-use super::association::{KeyBox, TouchEvidence, merge_candidates};
+use super::association::{
+    KeyBox, TouchEvidence, boxes_overlap, geometric_overlap, merge_candidates, neighbour_offsets,
+};
 use super::object::{MapObject, VoxelKey};
 use super::scene_graph::ObjectGeometry;
 use crate::config::AssociationConfig;
@@ -131,14 +133,44 @@ impl ObjectMap {
         }
     }
 
-    /// Drops objects with too few voxels or detections.
-    pub fn filter(&mut self, min_voxels: u32, min_detections: u32) -> FilterCounts {
+    /// The objects that lie on no other object: less than `max_share` of their voxels within
+    /// `delta_nn_m` of another object's (Eq. 3). A thing seen by few views is believable on
+    /// its own (a plate on the floor that the scan passes twice); lying on another object it
+    /// is more likely that object under a wrong label.
+    pub fn lone_objects(&self, delta_nn_m: Real, max_share: Real) -> BTreeSet<u32> {
+        let offsets = neighbour_offsets(delta_nn_m, self.voxel_size);
+        let margin = (delta_nn_m / self.voxel_size).ceil() as i32;
+        let boxes = self.boxes();
+        self.objects
+            .iter()
+            .filter(|(id, o)| {
+                let Some(own) = boxes.get(id) else {
+                    return false;
+                };
+                !self.objects.iter().any(|(other_id, other)| {
+                    other_id != *id
+                        && boxes
+                            .get(other_id)
+                            .is_some_and(|b| boxes_overlap(own, b, margin))
+                        && geometric_overlap(&o.voxels, &other.voxels, &offsets) >= max_share
+                })
+            })
+            .map(|(id, _)| *id)
+            .collect()
+    }
+
+    /// Drops objects with too few voxels or detections (`min_detections` per object).
+    pub fn filter(
+        &mut self,
+        min_voxels: u32,
+        min_detections: impl Fn(&MapObject) -> u32,
+    ) -> FilterCounts {
         let mut counts = FilterCounts::default();
         self.objects.retain(|_, o| {
             if (o.voxels.len() as u32) < min_voxels {
                 counts.too_few_voxels += 1;
                 false
-            } else if o.n_detections < min_detections {
+            } else if o.n_detections < min_detections(o) {
                 counts.too_few_detections += 1;
                 false
             } else {
@@ -289,7 +321,7 @@ mod tests {
         m.insert_new(obj("a", &many, 1, 5, 0.5));
         m.insert_new(obj("b", &many[..3], 1, 5, 0.5));
         m.insert_new(obj("c", &many, 1, 2, 0.5));
-        let counts = m.filter(10, 3);
+        let counts = m.filter(10, |_| 3);
         assert_eq!(
             counts,
             FilterCounts {
@@ -329,5 +361,26 @@ mod tests {
         assert_eq!(m.objects[&a].n_detections, 9);
         assert_eq!(m.objects[&a].voxels.len(), 30, "the union of all three");
         assert!(!m.objects.contains_key(&b) && !m.objects.contains_key(&c));
+    }
+
+    /// A plate alone on the floor is lone; a "cabinet" lying on a table top is not, and the
+    /// table is not lying on it either (a sliver of the top under it).
+    #[test]
+    fn lone_objects_lie_on_no_other() {
+        let mut m = ObjectMap::new(0.01);
+        let top: Vec<VoxelKey> = (0..30)
+            .flat_map(|x| (0..30).map(move |y| [x, y, 70]))
+            .collect();
+        let table = m.insert_new(obj("table", &top, 1, 9, 0.5));
+        let on_top: Vec<VoxelKey> = (0..10).map(|x| [x, 5, 71]).collect();
+        let cabinet = m.insert_new(obj("cabinet", &on_top, 1, 2, 0.5));
+        let floor_plate: Vec<VoxelKey> = (0..10).map(|x| [x + 100, 5, 0]).collect();
+        let plate = m.insert_new(obj("plate", &floor_plate, 1, 2, 0.5));
+        let lone = m.lone_objects(0.01, 0.5);
+        assert_eq!(lone, [table, plate].into());
+        let cfg_min = |o: &MapObject| if lone.contains(&o.id) { 2 } else { 3 };
+        let counts = m.filter(5, cfg_min);
+        assert_eq!(counts.too_few_detections, 1);
+        assert!(m.objects.contains_key(&plate) && !m.objects.contains_key(&cabinet));
     }
 }

@@ -286,14 +286,24 @@ impl<'c> MapBuilder<'c> {
                 kept_old.insert(*id, o);
             }
         }
-        let counts = self.map.filter(assoc.min_voxels, self.min_detections);
+        // A scan keeps an object seen by fewer views when it lies on no other object.
+        let lone = if protected.is_empty() && assoc.min_detections_lone < self.min_detections {
+            self.map
+                .lone_objects(assoc.delta_nn_m, assoc.lone_max_overlap)
+        } else {
+            Default::default()
+        };
+        let (min, min_lone) = (self.min_detections, assoc.min_detections_lone);
+        let counts = self.map.filter(assoc.min_voxels, |o| {
+            if lone.contains(&o.id) { min_lone } else { min }
+        });
         self.map.objects.extend(kept_old);
         let (moved, losers) = self
             .map
             .resolve_shared_voxels(&self.config.scene_graph.part_classes);
         self.stats.shared_voxels_resolved = moved;
         self.touched.extend(losers);
-        let after = self.map.filter(assoc.min_voxels, 0);
+        let after = self.map.filter(assoc.min_voxels, |_| 0);
         self.stats.filtered = FilterCounts {
             too_few_voxels: counts.too_few_voxels + after.too_few_voxels,
             too_few_detections: counts.too_few_detections,

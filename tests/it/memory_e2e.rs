@@ -140,13 +140,14 @@ fn memory_digest(memory: &Path) -> String {
 /// why (re-pinned for issue 11: the merge pass fuses same-class pieces nested in an object's
 /// box, and updates remove absent voxels and remnants, carry parts with their fronts; and again
 /// when the merge pass learnt to fuse touching same-class pieces never seen apart and nested
-/// pieces either way round, and one detection keeps large clusters up to 0.5 m off). The
+/// pieces either way round, and one detection keeps large clusters up to 0.5 m off; and when
+/// association learnt the label history and a scan kept lone objects seen twice). The
 /// bags are named relative to the homes' folder because the store records the bag's
 /// path as given.
 #[test]
 fn memory_matches_the_digest_made_before_the_layout_move() {
-    const BUILD: &str = "memory.sqlite:3330048:756d8074 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:12220:695dd1d4";
-    const UPDATE: &str = "memory.sqlite:5373952:d4db691a keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:14394:a80560fd";
+    const BUILD: &str = "memory.sqlite:3416064:a5258a14 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:14799:67b279c8";
+    const UPDATE: &str = "memory.sqlite:5468160:ae009bef keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:15256:3755abf6";
     let homes_dir = homes().0.path();
     let home = homes()
         .1
