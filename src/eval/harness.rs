@@ -6,9 +6,9 @@ use crate::config::Config;
 use crate::eval::score::{
     ChangeInput, ChangeRules, ChangeScores, ChangeTally, GraphScores, MATCH_DISTANCE_M, Matching,
     ObjectScores, Truth, local_sga, match_objects, observed_centroids, score_changes, score_graph,
-    score_objects,
+    score_objects, seen_by_views,
 };
-use crate::geometry::math::Real;
+use crate::geometry::math::{Iso3, Real};
 use crate::jobs::build::{BuildOptions, build_map};
 use crate::jobs::synth::{SynthOptions, synth};
 use crate::jobs::update::{UpdateOptions, update_memory};
@@ -202,6 +202,39 @@ fn mean(values: impl Iterator<Item = Real>) -> Real {
     }
 }
 
+/// The camera poses a perfect map has seen each object's current surface from.
+#[derive(Clone, Debug, PartialEq)]
+struct SurfaceViews {
+    /// For every object no level changed: the scan and every level's views so far.
+    untouched: Vec<Iso3>,
+    /// For the objects a level changed (moved, added, revealed), grouped by that level: the
+    /// views of that level and of the levels after it.
+    since_change: Vec<(Vec<u32>, Vec<Iso3>)>,
+}
+
+/// Splits the views so far (`levels[i]` are level i's views, the last one the level scored)
+/// by each object's last change (`changed_at`: object -> level index).
+fn surface_views(
+    scan: &[Iso3],
+    levels: &[Vec<Iso3>],
+    changed_at: &BTreeMap<u32, usize>,
+) -> SurfaceViews {
+    let mut untouched = scan.to_vec();
+    untouched.extend(levels.iter().flatten().copied());
+    let mut by_level: BTreeMap<usize, Vec<u32>> = BTreeMap::new();
+    for (&id, &at) in changed_at {
+        by_level.entry(at).or_default().push(id);
+    }
+    let since_change = by_level
+        .into_iter()
+        .map(|(at, ids)| (ids, levels.iter().skip(at).flatten().copied().collect()))
+        .collect();
+    SurfaceViews {
+        untouched,
+        since_change,
+    }
+}
+
 /// One seed: synthesise, build, score the scan, then apply and score each level.
 pub fn evaluate_seed(
     config: &Config,
@@ -265,6 +298,8 @@ pub fn evaluate_seed(
         .filter_map(|l| ChangeLevel::ALL.iter().position(|x| x == l))
         .max();
     let mut levels = Vec::new();
+    let mut level_views: Vec<Vec<Iso3>> = Vec::new();
+    let mut changed_at: BTreeMap<u32, usize> = BTreeMap::new();
     let mut known: BTreeSet<u32> = scene
         .objects
         .iter()
@@ -306,6 +341,35 @@ pub fn evaluate_seed(
                 o.visible = true;
             }
         }
+        // A perfect map holds each surface as seen by every view since the object last
+        // changed: the scan and all levels so far for an object nobody touched (the legs of a
+        // table seen in an earlier level stay in the map), only the views from its change on
+        // for one moved, added or revealed.
+        let level_index = level_views.len();
+        level_views.push(lv.views.iter().map(|v| v.map_from_camera_link).collect());
+        for c in &lv.changes {
+            if c.what != ChangeWhat::Opened {
+                changed_at.insert(c.object_id, level_index);
+            }
+        }
+        let sets = surface_views(&scan_poses, &level_views, &changed_at);
+        // What the level views have seen is expected from then on, by the scan's own rule
+        // (a chair under a table that the scan loop never saw, found by a wrist view).
+        let mut seen = seen_by_views(&level_scene, &cfg, &sets.untouched[scan_poses.len()..])?;
+        for (objects, views) in &sets.since_change {
+            let in_views = seen_by_views(&level_scene, &cfg, views)?;
+            for id in objects {
+                seen.remove(id);
+                if in_views.contains(id) {
+                    seen.insert(*id);
+                }
+            }
+        }
+        for o in &mut level_scene.objects {
+            if seen.contains(&o.id) && !o.hidden {
+                o.visible = true;
+            }
+        }
         known.extend(
             level_scene
                 .objects
@@ -316,18 +380,13 @@ pub fn evaluate_seed(
         if !opts.levels.contains(&lv.level) {
             continue;
         }
-        let mut poses = scan_poses.clone();
-        let level_views: Vec<_> = lv.views.iter().map(|v| v.map_from_camera_link).collect();
-        poses.extend(level_views.iter().copied());
-        let mut observed = observed_centroids(&level_scene, &cfg, &poses)?;
-        // A moved, added or revealed object is known only from the views taken after the
-        // change (its old voxels must be gone): a perfect map holds the surface those views see.
-        let after_change = observed_centroids(&level_scene, &cfg, &level_views)?;
-        for c in &lv.changes {
-            if c.what != ChangeWhat::Opened
-                && let Some(at) = after_change.get(&c.object_id)
-            {
-                observed.insert(c.object_id, *at);
+        let mut observed = observed_centroids(&level_scene, &cfg, &sets.untouched)?;
+        for (objects, views) in &sets.since_change {
+            let after_change = observed_centroids(&level_scene, &cfg, views)?;
+            for id in objects {
+                if let Some(at) = after_change.get(id) {
+                    observed.insert(*id, *at);
+                }
             }
         }
         let truth = Truth {
@@ -708,5 +767,36 @@ mod tests {
                 other => panic!("jobs {jobs}: {other:?}"),
             }
         }
+    }
+    fn at(x: Real) -> Iso3 {
+        Iso3::translation(x, 0.0, 0.0)
+    }
+
+    /// An untouched object keeps the surface every view so far saw; a changed one only what
+    /// the views from its change on saw, however many levels ago that was.
+    #[test]
+    fn surfaces_are_seen_by_every_view_since_the_last_change() {
+        let scan = vec![at(0.0), at(0.1)];
+        let levels = vec![vec![at(1.0)], vec![at(2.0), at(2.1)], vec![at(3.0)]];
+        let changed = BTreeMap::from([(7, 1), (9, 1), (4, 2), (5, 0)]);
+        let sets = surface_views(&scan, &levels, &changed);
+        let xs = |v: &[Iso3]| v.iter().map(|p| p.translation.x).collect::<Vec<_>>();
+        assert_eq!(xs(&sets.untouched), vec![0.0, 0.1, 1.0, 2.0, 2.1, 3.0]);
+        let groups: Vec<(Vec<u32>, Vec<Real>)> = sets
+            .since_change
+            .iter()
+            .map(|(ids, v)| (ids.clone(), xs(v)))
+            .collect();
+        assert_eq!(
+            groups,
+            vec![
+                (vec![5], vec![1.0, 2.0, 2.1, 3.0]),
+                (vec![7, 9], vec![2.0, 2.1, 3.0]),
+                (vec![4], vec![3.0]),
+            ]
+        );
+        let none = surface_views(&scan, &[], &BTreeMap::new());
+        assert_eq!(xs(&none.untouched), vec![0.0, 0.1]);
+        assert!(none.since_change.is_empty());
     }
 }

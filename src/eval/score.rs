@@ -9,6 +9,7 @@ use crate::memory::graph_json::SceneGraphJson;
 use crate::memory::scene_graph::Relation;
 use crate::sim::SimError;
 use crate::sim::change::{Change, ChangeWhat};
+use crate::sim::generate::{VIS_FACTOR, VIS_MIN_FRAMES, views_visibility};
 use crate::sim::render::{RenderBuffers, RenderMode, Renderer};
 use crate::sim::scene::{ObjectKind, ObjectTruth, Relation as TrueRelation, Scene};
 use crate::sim::trajectory::{camera_link_from_optical, d455_camera, downscaled};
@@ -80,6 +81,28 @@ pub fn observed_centroids(
             let c = [0, 1, 2].map(|a| (sum[a] / n * OBSERVED_VOXEL_M as f64) as Real);
             (id, c)
         })
+        .collect())
+}
+
+/// The objects seen from `poses` by the rule that makes an object visible to the scan
+/// (at least [`VIS_MIN_FRAMES`] frames with [`VIS_MIN_SAMPLES`](crate::sim::generate::VIS_MIN_SAMPLES) samples at
+/// 1/[`VIS_FACTOR`] resolution): the objects a map built from those views is expected to hold.
+pub fn seen_by_views(
+    scene: &Scene,
+    cfg: &SimConfig,
+    poses: &[Iso3],
+) -> Result<BTreeSet<u32>, SimError> {
+    if poses.is_empty() {
+        return Ok(BTreeSet::new());
+    }
+    let cam = downscaled(
+        &d455_camera(cfg.image_width, cfg.image_height, cfg.fx_px, cfg.fy_px),
+        VIS_FACTOR,
+    );
+    Ok(views_visibility(scene, &cam, poses)?
+        .into_iter()
+        .filter(|&(_, frames)| frames >= VIS_MIN_FRAMES)
+        .map(|(id, _)| id)
         .collect())
 }
 
