@@ -198,6 +198,11 @@ pub struct SceneGraphConfig {
     pub support_band_below_m: f32,
     /// ... up to this far above it (tolerates noisy contact), metres.
     pub support_band_above_m: f32,
+    /// Not in the paper: when the band holds no support, it is cut again from this far below
+    /// A's lowest point (metres; no deeper search when at most `support_band_below_m`). No view sees the underside of an object: a fruit seen from
+    /// above shows its upper half, one on a low shelf board only what the board's front lets
+    /// through, so its lowest voxel lies 5-6 cm over the surface it rests on.
+    pub support_band_hidden_below_m: f32,
     /// Classes that are parts of another object ("belong").
     pub part_classes: Vec<String>,
     /// A part belongs to the object with most voxels within this radius, metres.
@@ -221,6 +226,7 @@ impl Default for SceneGraphConfig {
             unsupported_on_floor: true,
             support_band_below_m: 0.05,
             support_band_above_m: 0.02,
+            support_band_hidden_below_m: 0.1,
             part_classes: vec!["handle".to_string()],
             belong_radius_m: 0.1,
             inside_min_fraction: 0.95,
@@ -248,6 +254,12 @@ impl SceneGraphConfig {
         in_range(
             "scene_graph.support_band_above_m",
             self.support_band_above_m,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "scene_graph.support_band_hidden_below_m",
+            self.support_band_hidden_below_m,
             0.0,
             1.0,
         )?;

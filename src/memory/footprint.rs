@@ -156,6 +156,26 @@ impl SupportSurfaces {
             covered as Real / footprint.cells.len() as Real,
         ))
     }
+
+    /// The top of the band [band_lo, band_hi] (metres) and the cell count of its largest
+    /// 8-connected piece (a board, as against the strips that side panels or legs leave in it),
+    /// or `None` when the band is empty.
+    pub fn widest_piece(&self, band_lo: Real, band_hi: Real, s: Real) -> Option<(Real, usize)> {
+        let lo = (band_lo / s).ceil() as i32;
+        let hi = (band_hi / s).floor() as i32;
+        if lo > hi {
+            return None;
+        }
+        let mut cells: BTreeSet<[i32; 2]> = BTreeSet::new();
+        let mut top_layer = None;
+        for (&z, layer) in self.layers.range(lo..=hi) {
+            cells.extend(layer.iter().copied());
+            top_layer = Some(z);
+        }
+        let top_layer = top_layer?;
+        let widest = connected_pieces(&cells).iter().map(Vec::len).max()?;
+        Some(((top_layer as Real + 0.5) * s, widest))
+    }
 }
 
 /// 8-connected components of a cell set, each sorted, in order of their smallest cell.

@@ -3,7 +3,7 @@
 //! graph is a forest hanging from the floor; the local update recomputes only the edges of an
 //! affected sub-graph.
 
-use super::footprint::{Footprint, SupportSurfaces};
+use super::footprint::{CellHull, Footprint, SupportSurfaces};
 use crate::config::SceneGraphConfig;
 use crate::geometry::math::{Point3, Real};
 use parry3d::query::PointQuery;
@@ -451,22 +451,54 @@ fn on_edge(
             confidence: 1.0,
         });
     }
-    let mut best: Option<(Real, Real, u32)> = None; // (surface height, overlap, id)
-    for b in lower_neighbours(obj, all) {
-        let Some(surfaces) = supports.get(&b.id) else {
-            continue;
-        };
-        let band_lo = obj.min_z - cfg.support_band_below_m;
-        let band_hi = obj.min_z + cfg.support_band_above_m;
-        if let Some((top, overlap)) = surfaces.best_under(&obj.footprint, band_lo, band_hi, s)
-            && overlap > cfg.on_min_overlap
-            && best.is_none_or(|(h, _, id)| top > h || (top == h && b.id < id))
-        {
-            best = Some((top, overlap, b.id));
+    // `hidden`: the deeper band, where a surface at least as large as the object's footprint
+    // also supports whatever lies within the support's whole footprint (a shelf board whose
+    // back the board above hides, with an apple on that back).
+    let support_in = |below: Real, hidden: bool| {
+        let mut best: Option<(Real, Real, u32)> = None; // (surface height, overlap, id)
+        for b in lower_neighbours(obj, all) {
+            let Some(surfaces) = supports.get(&b.id) else {
+                continue;
+            };
+            let band_lo = obj.min_z - below;
+            let band_hi = obj.min_z + cfg.support_band_above_m;
+            let mut found = surfaces
+                .best_under(&obj.footprint, band_lo, band_hi, s)
+                .filter(|&(_, overlap)| overlap > cfg.on_min_overlap);
+            if found.is_none()
+                && hidden
+                && let Some((top, widest)) = surfaces.widest_piece(band_lo, band_hi, s)
+                && widest >= obj.footprint.area_cells()
+                && let Some(whole) = CellHull::of_cells(&b.footprint.cells)
+            {
+                let inside = obj
+                    .footprint
+                    .cells
+                    .iter()
+                    .filter(|c| whole.contains(**c))
+                    .count();
+                let overlap = inside as Real / obj.footprint.area_cells().max(1) as Real;
+                found = (overlap > cfg.on_min_overlap).then_some((top, overlap));
+            }
+            if let Some((top, overlap)) = found
+                && best.is_none_or(|(h, _, id)| top > h || (top == h && b.id < id))
+            {
+                best = Some((top, overlap, b.id));
+            }
         }
-    }
+        best.map(|(_, overlap, id)| (overlap, id))
+    };
+    // No view sees an object's underside: when nothing supports its lowest seen voxel, the
+    // surface it rests on may lie deeper (the seen cap of an orange on a shelf top starts 5-6 cm
+    // over it). Lower confidence: contact unseen.
+    let hidden = cfg.support_band_hidden_below_m;
+    let best = support_in(cfg.support_band_below_m, false).or_else(|| {
+        (hidden > cfg.support_band_below_m)
+            .then(|| support_in(hidden, true).map(|(overlap, id)| (0.5 * overlap, id)))
+            .flatten()
+    });
     match best {
-        Some((_, overlap, id)) => Some(Edge {
+        Some((overlap, id)) => Some(Edge {
             child: obj.id,
             parent: Some(id),
             relation: Relation::On,
@@ -608,6 +640,43 @@ mod tests {
         let g = SceneGraph::build(&scene.geometry(), S, &cfg);
         assert_eq!(parent(&g, 10), Some((Some(6), Relation::On)));
         assert_eq!(parent(&g, 8), Some((Some(6), Relation::Inside)));
+    }
+
+    /// No view sees an object's underside. An apple on a shelf's low board is seen from 6 cm
+    /// above the board up (seed 119), an orange on a shelf top as its upper cap (seed 118): they
+    /// rest on the board and the top, not on the floor. An apple 30 cm over a board (on
+    /// something unmapped) is not on it.
+    #[test]
+    fn an_object_whose_underside_no_view_saw_rests_on_the_surface_below() {
+        // A shelf: two side panels, a low board at z 20-22 cm, a top at 141-143 cm.
+        let mut shelf = solid([0, 0, 20], [2, 30, 143]);
+        shelf.extend(solid([78, 0, 20], [80, 30, 143]));
+        shelf.extend(solid([2, 15, 20], [78, 30, 23])); // the board's front half only
+        shelf.extend(solid([2, 0, 141], [78, 30, 144]));
+        let apple = shell([30, 3, 28], [38, 12, 33]); // 9 cm wide, seen from 28 cm up, at the back
+        let orange = solid([40, 10, 149], [45, 17, 151]); // a 7 cm cap, 6 cm over the top
+        let high = shell([50, 16, 52], [58, 25, 57]); // 30 cm over the board
+        let scene = Scene {
+            objects: vec![
+                (1, "shelf", shelf),
+                (2, "apple", apple),
+                (3, "orange", orange),
+                (4, "apple", high),
+            ],
+        };
+        let cfg = SceneGraphConfig::default();
+        let g = SceneGraph::build(&scene.geometry(), S, &cfg);
+        assert_eq!(parent(&g, 2), Some((Some(1), Relation::On)));
+        assert_eq!(parent(&g, 3), Some((Some(1), Relation::On)));
+        assert_ne!(parent(&g, 4).and_then(|p| p.0), Some(1));
+        // DovSG's band alone: nothing under them, so the floor.
+        let dovsg = SceneGraphConfig {
+            support_band_hidden_below_m: 0.0,
+            ..cfg
+        };
+        let g = SceneGraph::build(&scene.geometry(), S, &dovsg);
+        assert_eq!(parent(&g, 2), Some((None, Relation::On)));
+        assert_eq!(parent(&g, 3), Some((None, Relation::On)));
     }
 
     #[test]
