@@ -127,19 +127,8 @@ impl SupportSurfaces {
         if footprint.cells.is_empty() {
             return None;
         }
-        let lo = (band_lo / s).ceil() as i32;
-        let hi = (band_hi / s).floor() as i32;
-        if lo > hi {
-            return None;
-        }
-        let mut cells: BTreeSet<[i32; 2]> = BTreeSet::new();
-        let mut top_layer = None;
-        for (&z, layer) in self.layers.range(lo..=hi) {
-            cells.extend(layer.iter().copied());
-            top_layer = Some(z);
-        }
-        let top_layer = top_layer?;
-        let hulls: Vec<CellHull> = connected_pieces(&cells)
+        let (top, pieces) = self.band_pieces(band_lo, band_hi, s)?;
+        let hulls: Vec<CellHull> = pieces
             .iter()
             .filter_map(|piece| CellHull::of_cells(piece))
             .collect();
@@ -151,16 +140,25 @@ impl SupportSurfaces {
         if covered == 0 {
             return None;
         }
-        Some((
-            (top_layer as Real + 0.5) * s,
-            covered as Real / footprint.cells.len() as Real,
-        ))
+        Some((top, covered as Real / footprint.cells.len() as Real))
     }
 
     /// The top of the band [band_lo, band_hi] (metres) and the cell count of its largest
     /// 8-connected piece (a board, as against the strips that side panels or legs leave in it),
     /// or `None` when the band is empty.
     pub fn widest_piece(&self, band_lo: Real, band_hi: Real, s: Real) -> Option<(Real, usize)> {
+        let (top, pieces) = self.band_pieces(band_lo, band_hi, s)?;
+        Some((top, pieces.iter().map(Vec::len).max()?))
+    }
+
+    /// The top (metres) of the band of voxels whose centres lie in [band_lo, band_hi] metres,
+    /// and the band's 8-connected pieces of xy cells; `None` when the band is empty.
+    fn band_pieces(
+        &self,
+        band_lo: Real,
+        band_hi: Real,
+        s: Real,
+    ) -> Option<(Real, Vec<Vec<[i32; 2]>>)> {
         let lo = (band_lo / s).ceil() as i32;
         let hi = (band_hi / s).floor() as i32;
         if lo > hi {
@@ -172,9 +170,7 @@ impl SupportSurfaces {
             cells.extend(layer.iter().copied());
             top_layer = Some(z);
         }
-        let top_layer = top_layer?;
-        let widest = connected_pieces(&cells).iter().map(Vec::len).max()?;
-        Some(((top_layer as Real + 0.5) * s, widest))
+        Some(((top_layer? as Real + 0.5) * s, connected_pieces(&cells)))
     }
 }
 
