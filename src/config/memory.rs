@@ -353,9 +353,16 @@ pub struct UpdateConfig {
     /// mask of its object's class over it, is absent (a flat object that left a table: Eq. 12
     /// cannot see through a phone's thickness). 0 turns the rule off.
     pub absence_min_views: u32,
+    /// A view shows a voxel's place in plain view (for absence) when the observed surface lies
+    /// no more than this in front of it, metres. Tighter than `delta_z_m`: a part seen from
+    /// behind its 2 cm door is hidden, not absent.
+    pub absence_occlusion_m: f32,
     /// An object is removed, too, when the voxels it keeps span less than this share of its
     /// extent along some axis (what remains is too small to be the object; 0 turns it off).
     pub remove_min_extent_share: f32,
+    /// An axis counts as shrunk only when its span lost more than this, metres: a layer of
+    /// voxels at each face is the map's own quantisation, not the object leaving.
+    pub remove_extent_slack_m: f32,
 }
 
 impl Default for UpdateConfig {
@@ -380,7 +387,9 @@ impl Default for UpdateConfig {
             part_ride_distance_m: 0.05,
             part_follow_match_m: 0.1,
             absence_min_views: 2,
+            absence_occlusion_m: 0.01,
             remove_min_extent_share: 0.7,
+            remove_extent_slack_m: 0.02,
         }
     }
 }
@@ -473,6 +482,13 @@ impl UpdateConfig {
             self.absence_min_views,
             0.0,
             1000.0,
+        )?;
+        positive("update.absence_occlusion_m", self.absence_occlusion_m)?;
+        in_range(
+            "update.remove_extent_slack_m",
+            self.remove_extent_slack_m,
+            0.0,
+            1.0,
         )?;
         Ok(())
     }

@@ -6,12 +6,14 @@
 //! its old voxels, which Eq. 12 reads as "still there". The views say otherwise: they show the
 //! spot, and the detector, which found the phone at its new place, finds none there. A voxel is
 //! absent when at least `update.absence_min_views` views see its place (the depth there is at
-//! the voxel or behind it, never in front) and each of them has detections, yet none of them
+//! the voxel or behind it, never more than `update.absence_occlusion_m` in front) and each of them has detections, yet none of them
 //! has a mask of the object's class over it. One view that covers it keeps it (a detector that
-//! misses an object now and then must not erase it).
+//! misses an object now and then must not erase it). A view counts only when what it sees of
+//! the object covers at least `detection.min_mask_area_px` pixels: a smaller mask is dropped
+//! before association, so no detection there is no evidence (a handle seen edge-on from afar).
 
 use super::object::{MapObject, key_centre};
-use super::obsolete::{Verdict, View, judge};
+use super::obsolete::{View, in_plain_view};
 use crate::config::UpdateConfig;
 use crate::geometry::math::{Iso3, Point3, Real};
 use crate::geometry::voxel::VoxelKey;
@@ -25,6 +27,7 @@ pub fn find_absent<'o>(
     views: &[View<'_>],
     detections: &[&[Detection]],
     voxel_size: Real,
+    min_mask_area_px: u32,
     cfg: &UpdateConfig,
 ) -> BTreeMap<u32, BTreeSet<VoxelKey>> {
     let mut out = BTreeMap::new();
@@ -50,19 +53,44 @@ pub fn find_absent<'o>(
                     .collect()
             })
             .collect();
-        let mut gone = BTreeSet::new();
-        for (key, voxel) in &object.voxels {
+        // Which views see the object, and whether what they see of it is large enough for a
+        // detector to find: a detector drops masks under `detection.min_mask_area_px`, so a
+        // view that shows a handle as a dozen pixels says nothing of whether it is there.
+        let mut seen_by: Vec<Vec<(usize, bool)>> = Vec::with_capacity(object.voxels.len());
+        let mut footprints: Vec<BTreeSet<(i64, i64)>> = vec![BTreeSet::new(); views.len()];
+        for key in object.voxels.keys() {
             let centre = key_centre(key, voxel_size);
-            let (mut missing, mut covered) = (0u32, 0u32);
+            let mut seen = Vec::new();
             for (i, view) in views.iter().enumerate() {
                 if detections.get(i).is_none_or(|d| d.is_empty()) {
                     continue; // a view without detections says nothing of what is there
                 }
                 let cfm = &camera_from_map[i];
-                if judge(view, cfm, &centre, &voxel.color(), voxel_size, cfg) == Verdict::Unseen {
+                if !in_plain_view(view, cfm, &centre, voxel_size, cfg.absence_occlusion_m, cfg) {
                     continue;
                 }
-                if under_a_mask(view, cfm, &centre, voxel_size, cfg, &masks[i]) {
+                if footprints[i].len() < min_mask_area_px as usize {
+                    add_footprint(&mut footprints[i], view, cfm, &centre, voxel_size);
+                }
+                seen.push((
+                    i,
+                    under_a_mask(view, cfm, &centre, voxel_size, cfg, &masks[i]),
+                ));
+            }
+            seen_by.push(seen);
+        }
+        let detectable: Vec<bool> = footprints
+            .iter()
+            .map(|f| f.len() >= min_mask_area_px as usize)
+            .collect();
+        let mut gone = BTreeSet::new();
+        for (key, seen) in object.voxels.keys().zip(&seen_by) {
+            let (mut missing, mut covered) = (0u32, 0u32);
+            for (i, under_mask) in seen {
+                if !detectable[*i] {
+                    continue;
+                }
+                if *under_mask {
                     covered += 1;
                 } else {
                     missing += 1;
@@ -77,6 +105,33 @@ pub fn find_absent<'o>(
         }
     }
     out
+}
+
+/// Adds the pixels a voxel's cube covers in a view (its projected square) to `pixels`.
+fn add_footprint(
+    pixels: &mut BTreeSet<(i64, i64)>,
+    view: &View<'_>,
+    camera_from_map: &Iso3,
+    centre: &Point3,
+    voxel_size: Real,
+) {
+    let p = camera_from_map.transform_point(centre);
+    let Some(uv) = view.camera.project(&p) else {
+        return;
+    };
+    let cam = view.camera;
+    let (hu, hv) = (
+        0.5 * cam.fx * voxel_size / p.z,
+        0.5 * cam.fy * voxel_size / p.z,
+    );
+    let (w, h) = (cam.width as i64, cam.height as i64);
+    let (u_lo, u_hi) = ((uv.x - hu).round() as i64, (uv.x + hu).round() as i64);
+    let (v_lo, v_hi) = ((uv.y - hv).round() as i64, (uv.y + hv).round() as i64);
+    for v in v_lo.max(0)..v_hi.max(v_lo + 1).min(h) {
+        for u in u_lo.max(0)..u_hi.max(u_lo + 1).min(w) {
+            pixels.insert((u, v));
+        }
+    }
 }
 
 /// Whether a mask covers any pixel of the voxel's footprint (plus the visibility margin): the

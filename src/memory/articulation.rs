@@ -91,9 +91,15 @@ fn dilated(keys: &[VoxelKey], r: i32) -> HashSet<VoxelKey> {
 /// Finds the door turn or drawer slide that carries the parent's `lost` voxels (contradicted by
 /// the new views) onto its `gained` voxels (integrated from them). `None` when the lost set is
 /// too small to be a front or no hypothesis reaches `update.part_follow_min_support`.
+///
+/// `outside` is a point (x, y) on the front's outer side, where its part sits: a front opens
+/// outwards, so only motions that take it out of the body are tried. Without that, the body's
+/// own inside, newly seen through the opened door, looks like the front slid into it (the
+/// cabinet's back wall lies parallel to the door, one cabinet depth behind it).
 pub fn estimate_front_motion(
     lost: &[VoxelKey],
     gained: &[VoxelKey],
+    outside: [Real; 2],
     voxel_size: Real,
     cfg: &UpdateConfig,
 ) -> Option<MotionFit> {
@@ -118,6 +124,17 @@ pub fn estimate_front_motion(
     let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
     let dir = [theta.cos(), theta.sin()];
     let normal = [-dir[1], dir[0]];
+    let side = (outside[0] - mx) * normal[0] + (outside[1] - my) * normal[1];
+    let out = if side >= 0.0 {
+        normal
+    } else {
+        [-normal[0], -normal[1]]
+    };
+    let centroid = Point3::new(mx, my, 0.0);
+    let opens_outwards = |m: &FrontMotion| {
+        let d = m.apply(&centroid) - centroid;
+        d.x * out[0] + d.y * out[1] > 0.0
+    };
     let along = |p: &Point3| (p.x - mx) * dir[0] + (p.y - my) * dir[1];
     let (lo, hi) = pts.iter().fold((Real::MAX, Real::MIN), |(lo, hi), p| {
         let a = along(p);
@@ -159,7 +176,7 @@ pub fn estimate_front_motion(
         }
     }
     let mut best: Option<MotionFit> = None;
-    for m in hypotheses {
+    for m in hypotheses.into_iter().filter(opens_outwards) {
         let sup = support(&m);
         if best.is_none_or(|b| sup > b.support) {
             best = Some(MotionFit {
@@ -191,7 +208,7 @@ pub fn estimate_front_motion(
             normal,
         }
     })
-    .filter(|r| r.support >= best.support - 0.05);
+    .filter(|r| r.support >= best.support - 0.05 && opens_outwards(&r.motion));
     Some(refined.unwrap_or(best))
 }
 
@@ -492,7 +509,7 @@ mod tests {
         let mut gained = turned(&door, &truth);
         // The open cabinet's inside, newly seen too, must not mislead the fit.
         gained.extend(front(0, 30, 60, 70));
-        let fit = estimate_front_motion(&door, &gained, S, &cfg).expect("a door turn");
+        let fit = estimate_front_motion(&door, &gained, [0.3, -0.1], S, &cfg).expect("a door turn");
         assert!(fit.support > 0.95, "support {}", fit.support);
         let handle = vec![[55, -2, 30], [55, -2, 31], [55, -2, 32]];
         assert!(rides_on(&handle, &door, S, &cfg));
@@ -511,6 +528,41 @@ mod tests {
     }
 
     #[test]
+    fn the_inside_seen_through_an_opened_door_is_not_the_door_slid_in() {
+        let cfg = UpdateConfig::default();
+        // A 60 cm door at y = 0 on a cabinet 42 cm deep (its body towards +y), opened 90 degrees
+        // outwards. The views see the whole back wall and 70 % of the open door.
+        let door = front(0, 0, 60, 70);
+        let truth = FrontMotion::Revolute {
+            hinge: [0.0, 0.0],
+            angle_rad: (-90.0 as Real).to_radians(),
+        };
+        let mut gained: Vec<VoxelKey> = turned(&door, &truth)
+            .into_iter()
+            .filter(|k| k[1] > -42)
+            .collect();
+        gained.extend(front(0, 42, 60, 70));
+        // The handle is on the outer side (y < 0): the back wall is not the door slid inwards,
+        // though it fits the lost door whole.
+        let fit = estimate_front_motion(&door, &gained, [0.55, -0.02], S, &cfg).expect("a turn");
+        assert!(
+            matches!(fit.motion, FrontMotion::Revolute { .. }),
+            "{:?}",
+            fit.motion
+        );
+        let handle = vec![[55, -2, 30]];
+        let (moved, expect) = (carry(&handle, &fit.motion, S), carry(&handle, &truth, S));
+        let d = (0..3).map(|i| (moved[0][i] - expect[0][i]).abs()).max();
+        assert!(d <= Some(2), "{moved:?} vs {expect:?}");
+        // Told the other side is outside, the same surfaces read as a slide: the rule decides.
+        let inwards = estimate_front_motion(&door, &gained, [0.55, 0.5], S, &cfg);
+        assert!(
+            inwards.is_some_and(|f| matches!(f.motion, FrontMotion::Prismatic { .. })),
+            "{inwards:?}"
+        );
+    }
+
+    #[test]
     fn a_drawer_slid_out_is_found() {
         let cfg = UpdateConfig::default();
         let drawer = front(0, 0, 50, 20);
@@ -518,7 +570,7 @@ mod tests {
             travel: [0.0, -0.3],
         };
         let gained = turned(&drawer, &truth);
-        let fit = estimate_front_motion(&drawer, &gained, S, &cfg).expect("a slide");
+        let fit = estimate_front_motion(&drawer, &gained, [0.25, -0.1], S, &cfg).expect("a slide");
         match fit.motion {
             FrontMotion::Prismatic { travel } => {
                 assert!(
@@ -536,10 +588,16 @@ mod tests {
         let door = front(0, 0, 60, 70);
         // What the views added lies far from anywhere the door could have gone.
         let gained = front(200, 200, 60, 70);
-        assert_eq!(estimate_front_motion(&door, &gained, S, &cfg), None);
+        assert_eq!(
+            estimate_front_motion(&door, &gained, [0.3, -0.1], S, &cfg),
+            None
+        );
         // Too few lost voxels to be a front at all.
         let speck = front(0, 0, 3, 3);
-        assert_eq!(estimate_front_motion(&speck, &speck, S, &cfg), None);
+        assert_eq!(
+            estimate_front_motion(&speck, &speck, [0.0, -0.1], S, &cfg),
+            None
+        );
     }
 
     #[test]

@@ -77,26 +77,39 @@ impl ObsoleteReport {
     }
 }
 
-/// Judges one voxel in one view (Eq. 8-12).
-pub fn judge(
+/// What a view observes at a voxel's place: the voxel's own depth and the observed depth it
+/// is compared with (Eq. 8-10), with the window they were read from.
+struct Observation {
+    p_cam: Point3,
+    z: Real,
+    observed: Real,
+    /// The window's mean depth (in inverse depth) whether smooth or not: where the surface
+    /// around the voxel's own pixel lies, unbiased by the window's nearest pixel.
+    mean: Real,
+    smooth: bool,
+    u0: i64,
+    v0: i64,
+    radius: i64,
+}
+
+/// Eq. 8-10 for one voxel in one view; `None` when the view has nothing there (outside the
+/// image, behind the camera, no valid depth).
+fn observe(
     view: &View<'_>,
     camera_from_map: &Iso3,
     centre_map: &Point3,
-    color: &[Real; 3],
     voxel_size: Real,
     cfg: &UpdateConfig,
-) -> Verdict {
+) -> Option<Observation> {
     // Eq. 8-9: the voxel's pixel and its own depth in this view.
     let p_cam = camera_from_map.transform_point(centre_map);
     let z = p_cam.z;
-    let Some(uv) = view.camera.project(&p_cam) else {
-        return Verdict::Unseen;
-    };
+    let uv = view.camera.project(&p_cam)?;
     let cam = view.camera;
     let (w, h) = (view.depth.width as i64, view.depth.height as i64);
     let (u0, v0) = ((uv.x + 0.5).floor() as i64, (uv.y + 0.5).floor() as i64);
     if u0 < 0 || v0 < 0 || u0 >= w || v0 >= h {
-        return Verdict::Unseen;
+        return None;
     }
     // Visibility window: the pixels the voxel's cube covers, plus a margin.
     let radius =
@@ -115,7 +128,7 @@ pub fn judge(
         }
     }
     if n_valid == 0 {
-        return Verdict::Unseen;
+        return None;
     }
     // The observed depth the voxel is compared with. Near a depth edge, the nearest depth in
     // the window: a silhouette voxel must not be deleted because its own pixel, off by a
@@ -126,11 +139,61 @@ pub fn judge(
     // shield a flat object that left it (a phone, 1.5 cm tall, moved on a cabinet top).
     let smooth =
         n_valid == n_pixels && locally_planar(view, u0, v0, radius, cfg.delta_z_color_m * 0.5);
-    let observed = if smooth {
-        n_valid as Real / sum_inv
-    } else {
-        nearest
+    let mean = n_valid as Real / sum_inv;
+    let observed = if smooth { mean } else { nearest };
+    Some(Observation {
+        p_cam,
+        z,
+        observed,
+        mean,
+        smooth,
+        u0,
+        v0,
+        radius,
+    })
+}
+
+/// Whether a view shows a voxel's place unhidden: the surface seen around it (the window's
+/// mean depth) lies at the voxel (up to `occlusion_m` in front of it) or behind it. Tighter
+/// than [`judge`]'s `delta_z_m`, which lets a surface 2 cm in front pass for the voxel itself:
+/// a handle seen from behind its door is hidden, not in plain view. The mean, not the nearest
+/// pixel: under depth noise the nearest pixel of an oblique table top lies in front of the
+/// spot where a phone lay, and that spot is in plain view.
+pub fn in_plain_view(
+    view: &View<'_>,
+    camera_from_map: &Iso3,
+    centre_map: &Point3,
+    voxel_size: Real,
+    occlusion_m: Real,
+    cfg: &UpdateConfig,
+) -> bool {
+    observe(view, camera_from_map, centre_map, voxel_size, cfg)
+        .is_some_and(|o| o.mean >= o.z - occlusion_m)
+}
+
+/// Judges one voxel in one view (Eq. 8-12).
+pub fn judge(
+    view: &View<'_>,
+    camera_from_map: &Iso3,
+    centre_map: &Point3,
+    color: &[Real; 3],
+    voxel_size: Real,
+    cfg: &UpdateConfig,
+) -> Verdict {
+    let Some(Observation {
+        p_cam,
+        z,
+        observed,
+        smooth,
+        mean: _,
+        u0,
+        v0,
+        radius,
+    }) = observe(view, camera_from_map, centre_map, voxel_size, cfg)
+    else {
+        return Verdict::Unseen;
     };
+    let cam = view.camera;
     if observed < z - cfg.delta_z_m {
         // A surface in front of the voxel hides it.
         return Verdict::Unseen;

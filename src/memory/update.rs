@@ -138,7 +138,14 @@ pub fn update_map(
     let detections: Vec<&[crate::perception::Detection]> =
         frames.iter().map(|f| f.detections).collect();
     let mut obsolete = obsolete;
-    for (id, keys) in find_absent(map.objects.values(), &views, &detections, s, ucfg) {
+    for (id, keys) in find_absent(
+        map.objects.values(),
+        &views,
+        &detections,
+        s,
+        config.detection.min_mask_area_px,
+        ucfg,
+    ) {
         tracing::debug!(id, voxels = keys.len(), "absent in plain view");
         report.absent_voxels += keys.len();
         obsolete.obsolete.entry(id).or_default().extend(keys);
@@ -155,7 +162,8 @@ pub fn update_map(
         let most_gone = keys.len() as Real / total as Real > ucfg.remove_object_fraction;
         // What remains may be too small to be the object even when it is the larger part
         // (a phone moved 5 cm along its width keeps the strip it still covers).
-        let shrunk = extent_kept(obj, keys) < ucfg.remove_min_extent_share;
+        let slack = (ucfg.remove_extent_slack_m / s).round() as i32;
+        let shrunk = extent_kept(obj, keys, slack) < ucfg.remove_min_extent_share;
         if shrunk && !most_gone {
             tracing::debug!(
                 id,
@@ -260,8 +268,9 @@ pub fn update_map(
 /// The smallest share, over the three axes, of an object's extent that its voxels outside
 /// `gone` keep (1 when nothing goes, 0 when nothing remains). Extents are those of the largest
 /// 26-connected piece, so that a few stray voxels at the old place (the odd one no view saw)
-/// do not stand for the whole object.
-fn extent_kept(object: &MapObject, gone: &BTreeSet<VoxelKey>) -> Real {
+/// do not stand for the whole object. An axis that lost no more than `slack` voxels keeps its
+/// whole share.
+fn extent_kept(object: &MapObject, gone: &BTreeSet<VoxelKey>, slack: i32) -> Real {
     if gone.is_empty() {
         return 1.0;
     }
@@ -274,7 +283,13 @@ fn extent_kept(object: &MapObject, gone: &BTreeSet<VoxelKey>) -> Real {
         return 0.0;
     };
     (0..3)
-        .map(|a| kept[a] as Real / before[a].max(1) as Real)
+        .map(|a| {
+            if before[a] - kept[a] <= slack {
+                1.0
+            } else {
+                kept[a] as Real / before[a].max(1) as Real
+            }
+        })
         .fold(1.0, Real::min)
 }
 
@@ -372,8 +387,17 @@ fn follow_parts(
             continue;
         }
         if let std::collections::btree_map::Entry::Vacant(slot) = fits.entry(parent) {
-            let (fit, pieces) =
-                front_fit(parent, old_parent, &lost, next, input.first_new_id, config);
+            let outside = mean_point(part_keys.iter().map(|k| key_centre(k, s)))
+                .map_or([0.0, 0.0], |p| [p.x, p.y]);
+            let (fit, pieces) = front_fit(
+                parent,
+                old_parent,
+                &lost,
+                outside,
+                next,
+                input.first_new_id,
+                config,
+            );
             // The front seen at its new place may have become an object of its own (its mask
             // barely overlaps what the map held of the parent): the fit shows it is the parent's.
             if fit.is_some() {
@@ -474,6 +498,7 @@ fn front_fit(
     parent: u32,
     old_parent: &MapObject,
     lost: &[VoxelKey],
+    outside: [Real; 2],
     next: &ObjectMap,
     first_new_id: u32,
     config: &Config,
@@ -513,7 +538,7 @@ fn front_fit(
             gained.extend(o.voxels.keys().copied());
         }
     }
-    let fit = estimate_front_motion(lost, &gained, s, ucfg);
+    let fit = estimate_front_motion(lost, &gained, outside, s, ucfg);
     tracing::debug!(
         parent,
         lost = lost.len(),
@@ -560,7 +585,14 @@ fn consistent_with_views(
         n_detections: 0,
         score_sum: 0.0,
     };
-    let absent = find_absent([&probe], input.views, input.detections, s, ucfg);
+    let absent = find_absent(
+        [&probe],
+        input.views,
+        input.detections,
+        s,
+        config.detection.min_mask_area_px,
+        ucfg,
+    );
     let gone = absent.get(&id).map_or(0, BTreeSet::len);
     2 * gone <= voxels.len()
 }

@@ -2,6 +2,7 @@
 //! wall; objects are boxes of voxels whose front faces the depth images show (or not).
 
 use super::*;
+use crate::config::UpdateConfig;
 use crate::geometry::camera::Pinhole;
 use crate::geometry::image::{DepthImage, RgbImage};
 use crate::geometry::math::{Iso3, UnitQuat, Vec3};
@@ -677,8 +678,9 @@ fn a_flat_object_moved_a_few_centimetres_leaves_no_copy_behind() -> Result<(), U
             "moved {shift_cm} cm: voxels left at the old place: {report:?}"
         );
     }
-    // The paper's 50 % rule alone keeps a strip at the old place, which the new detection
-    // joins: one phone, its voxels reaching back to where it was.
+    // The paper's 50 % rule alone, too, leaves nothing here: absence reads the whole bare
+    // strip (the window's mean depth puts it in plain view under the noise; the nearest pixel
+    // of the oblique table, which Eq. 12 uses, hid part of it and left a strip behind).
     let mut fifty = Config::default();
     fifty.update.remove_min_extent_share = 0.0;
     let (map, graph) = map_of(&[table(), phone_at(170, -20)]);
@@ -693,10 +695,7 @@ fn a_flat_object_moved_a_few_centimetres_leaves_no_copy_behind() -> Result<(), U
         .objects
         .get(&2)
         .map_or(0, |o| o.voxels.keys().filter(|k| k[1] < -17).count());
-    assert!(
-        stale > 0,
-        "voxels left at the old place: {stale}, {report:?}"
-    );
+    assert_eq!(stale, 0, "voxels left at the old place: {report:?}");
     Ok(())
 }
 
@@ -739,4 +738,101 @@ fn absence_needs_views_with_detections() -> Result<(), UpdateError> {
         update_map(&map, &graph, &frames_of(&seeing, &cam, 0.0), &config, false)?;
     assert!(next.objects.contains_key(&2), "{report:?}");
     Ok(())
+}
+
+/// The views of `images` as [`find_absent`] reads them.
+fn views_of<'a>(images: &'a [Rendered], cam: &'a Pinhole, yaw: Real) -> Vec<View<'a>> {
+    images
+        .iter()
+        .map(|(d, c, _)| View {
+            camera: cam,
+            map_from_camera: map_from_camera(yaw),
+            depth: d,
+            rgb: c,
+        })
+        .collect()
+}
+
+#[test]
+fn a_part_behind_its_thin_door_is_hidden_not_absent() {
+    // A 1 cm board stands in front of a handle that touches its back: the board's face lies
+    // 1.4 and 2.3 cm (in depth) in front of the handle's two voxel layers. Eq. 12's 2 cm lets
+    // the nearer layer pass for "in plain view", and no view has a handle mask there.
+    let board = Block {
+        class: "door",
+        lo: [196, -20, 60],
+        hi: [197, 20, 100],
+        rgb: [60, 65, 80],
+    };
+    let handle = Block {
+        class: "handle",
+        lo: [197, -2, 70],
+        hi: [199, 1, 82],
+        rgb: [170, 170, 175],
+    };
+    let now = [board.clone(), handle.clone()];
+    let cam = camera();
+    let images: Vec<Rendered> = (0..3).map(|_| render(&now, 0.0)).collect();
+    assert!(
+        images[0].2.iter().all(|d| d.class_name != "handle"),
+        "the board hides the handle"
+    );
+    let views = views_of(&images, &cam, 0.0);
+    let dets: Vec<&[Detection]> = images.iter().map(|i| i.2.as_slice()).collect();
+    let part = handle.object(2);
+    let cfg = UpdateConfig::default();
+    let absent = find_absent([&part], &views, &dets, S, 25, &cfg);
+    assert!(absent.is_empty(), "hidden, not absent: {absent:?}");
+    // Read with Eq. 12's tolerance, the nearer layer is in plain view and absent.
+    let loose = UpdateConfig {
+        absence_occlusion_m: cfg.delta_z_m,
+        ..cfg.clone()
+    };
+    let absent = find_absent([&part], &views, &dets, S, 25, &loose);
+    let layer = absent.get(&2).map_or(0, |k| k.len());
+    assert!(layer > 0, "{absent:?}");
+    assert!(absent[&2].iter().all(|k| k[0] == 197), "{absent:?}");
+}
+
+#[test]
+fn an_object_too_small_to_detect_in_a_view_is_not_absent_there() {
+    // A 2 cm die lay on the far end of the table; the views show the bare table. At 2.2 m it
+    // covers about 9 pixels: a detector drops such a mask (detection.min_mask_area_px = 25),
+    // so the missing detection says nothing.
+    let die = Block {
+        class: "die",
+        lo: [220, 0, 64],
+        hi: [222, 2, 66],
+        rgb: [240, 240, 240],
+    };
+    let cam = camera();
+    let images: Vec<Rendered> = (0..3).map(|_| render(&[table()], 0.0)).collect();
+    let views = views_of(&images, &cam, 0.0);
+    let dets: Vec<&[Detection]> = images.iter().map(|i| i.2.as_slice()).collect();
+    let part = die.object(2);
+    let cfg = UpdateConfig::default();
+    assert!(find_absent([&part], &views, &dets, S, 25, &cfg).is_empty());
+    // A detector that finds 1-pixel masks would have seen it: then it is absent.
+    let absent = find_absent([&part], &views, &dets, S, 1, &cfg);
+    assert!(!absent.is_empty(), "{absent:?}");
+}
+
+#[test]
+fn a_layer_at_a_face_is_quantisation_not_a_shrink() {
+    // A handle 4 voxels deep that lost the 2 layers it shares with its door keeps its whole
+    // share; a phone 15 voxels long that lost 5 along its length is shrunk.
+    let handle = Block {
+        class: "handle",
+        lo: [0, 0, 0],
+        hi: [4, 3, 12],
+        rgb: [170, 170, 175],
+    }
+    .object(1);
+    let inner: BTreeSet<VoxelKey> = handle.voxels.keys().filter(|k| k[0] < 2).copied().collect();
+    assert_eq!(extent_kept(&handle, &inner, 2), 1.0);
+    assert_eq!(extent_kept(&handle, &inner, 0), 0.5);
+    let phone = phone_at(0, 0).object(1);
+    let strip: BTreeSet<VoxelKey> = phone.voxels.keys().filter(|k| k[0] < 5).copied().collect();
+    let kept = extent_kept(&phone, &strip, 2);
+    assert!((kept - 10.0 / 15.0).abs() < 1e-6, "{kept}");
 }
