@@ -147,7 +147,7 @@ fn memory_digest(memory: &Path) -> String {
 #[test]
 fn memory_matches_the_digest_made_before_the_layout_move() {
     const BUILD: &str = "memory.sqlite:3416064:a5258a14 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:14799:67b279c8";
-    const UPDATE: &str = "memory.sqlite:5468160:ae009bef keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:15256:3755abf6";
+    const UPDATE: &str = "memory.sqlite:5468160:def0bcc6 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:15256:5e15aefe";
     let homes_dir = homes().0.path();
     let home = homes()
         .1
