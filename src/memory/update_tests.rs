@@ -796,9 +796,9 @@ fn a_part_behind_its_thin_door_is_hidden_not_absent() {
 
 #[test]
 fn an_object_too_small_to_detect_in_a_view_is_not_absent_there() {
-    // A 2 cm die lay on the far end of the table; the views show the bare table. At 2.2 m it
-    // covers about 9 pixels: a detector drops such a mask (detection.min_mask_area_px = 25),
-    // so the missing detection says nothing.
+    // A 2 cm die lay on the far end of the table; the views show the bare table. At 2.2 m
+    // (fx = 300) it would cover a few pixels, fewer than the 25 under which a mask is dropped
+    // (detection.min_mask_area_px), so the missing detection says nothing.
     let die = Block {
         class: "die",
         lo: [220, 0, 64],
