@@ -363,6 +363,12 @@ pub struct UpdateConfig {
     /// An axis counts as shrunk only when its span lost more than this, metres: a layer of
     /// voxels at each face is the map's own quantisation, not the object leaving.
     pub remove_extent_slack_m: f32,
+    /// An object resting on another (`on` / `inside` a parent object) is removed, too, when the
+    /// views saw at least `remove_seen_min_share` of its voxels and contradicted at least this
+    /// share of those they saw: it left as a whole, though its back stayed hidden.
+    pub remove_seen_contradicted_fraction: f32,
+    /// See `remove_seen_contradicted_fraction`: the share of its voxels the views must see.
+    pub remove_seen_min_share: f32,
 }
 
 impl Default for UpdateConfig {
@@ -390,6 +396,8 @@ impl Default for UpdateConfig {
             absence_occlusion_m: 0.01,
             remove_min_extent_share: 0.7,
             remove_extent_slack_m: 0.02,
+            remove_seen_contradicted_fraction: 0.8,
+            remove_seen_min_share: 0.3,
         }
     }
 }
@@ -487,6 +495,18 @@ impl UpdateConfig {
         in_range(
             "update.remove_extent_slack_m",
             self.remove_extent_slack_m,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "update.remove_seen_contradicted_fraction",
+            self.remove_seen_contradicted_fraction,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "update.remove_seen_min_share",
+            self.remove_seen_min_share,
             0.0,
             1.0,
         )?;

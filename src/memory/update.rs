@@ -172,7 +172,27 @@ pub fn update_map(
                 "what remains is too small to be the object"
             );
         }
-        if most_gone || shrunk {
+        // An item that rests on another object (a cup on a table: the things people move)
+        // and that the views contradict nearly wherever they see it has left as a whole,
+        // even when its back half is hidden (by itself at its new place, a few cm on).
+        let seen = obsolete.visible.get(id).copied().unwrap_or(0);
+        let rests_on_object = graph
+            .edges
+            .get(id)
+            .is_some_and(|e| e.parent.is_some() && e.relation != Relation::Belong);
+        let seen_gone = rests_on_object
+            && seen as Real >= ucfg.remove_seen_min_share * total as Real
+            && keys.len() as Real >= ucfg.remove_seen_contradicted_fraction * seen as Real;
+        if seen_gone && !most_gone && !shrunk {
+            tracing::debug!(
+                id,
+                gone = keys.len(),
+                seen,
+                total,
+                "gone wherever it is seen"
+            );
+        }
+        if most_gone || shrunk || seen_gone {
             removed_voxels += obj.voxels.len();
             if let Some(o) = next.objects.remove(id) {
                 removed_objects.insert(*id, o);

@@ -836,3 +836,37 @@ fn a_layer_at_a_face_is_quantisation_not_a_shrink() {
     let kept = extent_kept(&phone, &strip, 2);
     assert!((kept - 10.0 / 15.0).abs() < 1e-6, "{kept}");
 }
+
+#[test]
+fn an_item_moved_by_its_own_width_leaves_no_hidden_back_behind() -> Result<(), UpdateError> {
+    // The mug moves 8 cm towards the camera and 6 cm sideways: at its new place it hides the
+    // back of its old place from the views, which see through the old front only. The 50 %
+    // rule keeps the hidden back, and the new detection joins it: one mug, stretched.
+    let (map, graph) = map_of(&[table(), mug_at(-30)]);
+    let mut moved = mug_at(-24);
+    moved.lo[0] -= 8;
+    moved.hi[0] -= 8;
+    let now = [table(), moved.clone()];
+    let cam = camera();
+    let images: Vec<Rendered> = (0..3).map(|_| render(&now, 0.0)).collect();
+    let old_back = |o: &MapObject| o.voxels.keys().filter(|k| k[0] >= 162).count();
+    let mut config = Config::default();
+    let (next, _, report) =
+        update_map(&map, &graph, &frames_of(&images, &cam, 0.0), &config, false)?;
+    let mugs: Vec<&MapObject> = next.objects.values().filter(|o| o.class == "mug").collect();
+    assert_eq!(mugs.len(), 1, "{report:?}");
+    assert_eq!(mugs[0].id, 2, "{report:?}");
+    assert_eq!(old_back(mugs[0]), 0, "{report:?}");
+    // Without the rule (no object is ever seen enough), the hidden back stays.
+    config.update.remove_seen_min_share = 1.0;
+    let (next, _, report) =
+        update_map(&map, &graph, &frames_of(&images, &cam, 0.0), &config, false)?;
+    let stale: usize = next
+        .objects
+        .values()
+        .filter(|o| o.class == "mug")
+        .map(old_back)
+        .sum();
+    assert!(stale > 0, "{report:?}");
+    Ok(())
+}
