@@ -147,6 +147,7 @@ pub struct Config {
     pub sync: SyncConfig,
     pub detection: DetectionConfig,
     pub embedding: EmbeddingConfig,
+    pub perception: PerceptionConfig,
     pub sim: SimConfig,
     pub planning: PlanningConfig,
     pub navigation: NavigationConfig,
@@ -205,6 +206,7 @@ impl Config {
         self.sync.validate()?;
         self.detection.validate()?;
         self.embedding.validate()?;
+        self.perception.validate()?;
         self.sim.validate()?;
         self.planning.validate()?;
         self.navigation.validate()?;

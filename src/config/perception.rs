@@ -167,3 +167,143 @@ impl EmbeddingConfig {
         Ok(())
     }
 }
+
+/// Where detections come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PerceptionBackend {
+    /// Detections and masks read from `/dovsg/detections` + `/dovsg/detection_masks` (a bag,
+    /// a live topic, or `dovsg perceive`'s output).
+    Labels,
+    /// DovSG's chain (tagger -> detector -> segmenter) on ONNX Runtime, in the process.
+    Onnx,
+}
+
+/// Which tagger names the classes of a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TaggerKind {
+    /// RAM / RAM++ (the `tagger` entry of the models file).
+    Ram,
+    /// No tagger: `fixed_classes` is the vocabulary of every frame.
+    None,
+}
+
+/// Execution provider of ONNX Runtime.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OnnxProvider {
+    Cpu,
+    Cuda,
+    Tensorrt,
+}
+
+/// ONNX Runtime: the shared library and how sessions run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OnnxConfig {
+    /// `libonnxruntime.so` to load. Empty: `ORT_DYLIB_PATH`, else
+    /// `onnxruntime/libonnxruntime.so.1.32.0` beside the models file (models/fetch_onnxruntime.sh
+    /// puts it there). A relative path is taken from the crate root.
+    pub library: PathBuf,
+    /// Execution provider; `cuda` and `tensorrt` need a library built with them.
+    pub provider: OnnxProvider,
+    /// Threads of one session's operators (1 keeps one session per worker on one core).
+    pub intra_threads: usize,
+}
+
+impl Default for OnnxConfig {
+    fn default() -> Self {
+        Self {
+            library: PathBuf::new(),
+            provider: OnnxProvider::Cpu,
+            intra_threads: 1,
+        }
+    }
+}
+
+/// The perception chain of DovSG (RAM -> Grounding DINO -> SAM 2, CLIP for image features).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PerceptionConfig {
+    /// `labels` (detections given with the frames) or `onnx` (the model chain).
+    pub backend: PerceptionBackend,
+    /// The models file (`models/models.toml`): one entry per network. Relative paths are taken
+    /// from the crate root; paths inside it from its own folder.
+    pub models: PathBuf,
+    /// `ram` or `none` (then `fixed_classes` is the vocabulary).
+    pub tagger: TaggerKind,
+    /// The vocabulary when `tagger = "none"`.
+    pub fixed_classes: Vec<String>,
+    /// Tags containing any of these substrings are dropped (DovSG/ConceptGraphs).
+    pub remove_substrings: Vec<String>,
+    /// Classes added to every frame's tag list (DovSG/ConceptGraphs).
+    pub add_classes: Vec<String>,
+    /// A query is kept when its best token score exceeds this (Grounding DINO box threshold).
+    pub box_threshold: f32,
+    /// Tokens scoring above this form the query's phrase (Grounding DINO text threshold).
+    pub text_threshold: f32,
+    /// Class-agnostic NMS drops a box overlapping a better one by more than this IoU.
+    pub nms_iou: f32,
+    pub onnx: OnnxConfig,
+}
+
+impl Default for PerceptionConfig {
+    fn default() -> Self {
+        Self {
+            backend: PerceptionBackend::Labels,
+            models: PathBuf::from("models/models.toml"),
+            tagger: TaggerKind::Ram,
+            fixed_classes: Vec::new(),
+            remove_substrings: Vec::new(),
+            add_classes: Vec::new(),
+            box_threshold: 0.2,
+            text_threshold: 0.2,
+            nms_iou: 0.5,
+            onnx: OnnxConfig::default(),
+        }
+    }
+}
+
+impl PerceptionConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.models.as_os_str().is_empty() {
+            return Err(invalid("perception.models", "must not be empty"));
+        }
+        if self.tagger == TaggerKind::None && self.fixed_classes.is_empty() {
+            return Err(invalid(
+                "perception.fixed_classes",
+                "must name at least one class when perception.tagger = \"none\"",
+            ));
+        }
+        for (key, list) in [
+            ("perception.fixed_classes", &self.fixed_classes),
+            ("perception.remove_substrings", &self.remove_substrings),
+            ("perception.add_classes", &self.add_classes),
+        ] {
+            if list.iter().any(|s| s.trim().is_empty()) {
+                return Err(invalid(key, "must not hold an empty string"));
+            }
+        }
+        in_range(
+            "perception.box_threshold",
+            self.box_threshold as f64,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            "perception.text_threshold",
+            self.text_threshold as f64,
+            0.0,
+            1.0,
+        )?;
+        in_range("perception.nms_iou", self.nms_iou as f64, 0.0, 1.0)?;
+        in_range(
+            "perception.onnx.intra_threads",
+            self.onnx.intra_threads as f64,
+            1.0,
+            256.0,
+        )?;
+        Ok(())
+    }
+}

@@ -19,6 +19,7 @@ mod filter;
 mod histogram;
 pub mod labels;
 mod minilm;
+pub mod onnx;
 mod text;
 
 pub use detection::{BoxDetection, BoxPx, Detection, Mask};
@@ -136,6 +137,23 @@ pub enum TokenizerFault {
     Load(tokenizers::Error),
     #[error("{tokens} tokens, more than the model's vocab_size {vocab_size}")]
     Vocab { tokens: usize, vocab_size: usize },
+}
+
+/// The whole detection chain of one frame (tagger -> detector -> segmenter, DovSG's order): what
+/// `dovsg perceive` and the `onnx` backend run. Detections come out unfiltered: the filters of
+/// DESIGN §5 apply where the frame is mapped, as they do for the `labels` backend.
+pub trait FramePerception: Send {
+    fn perceive(&mut self, image: &RgbImage) -> Result<Vec<Detection>, PerceptionError>;
+    /// Wall time spent per stage so far, in chain order.
+    fn stage_times(&self) -> Vec<StageTime>;
+}
+
+/// Time spent in one stage of a chain (pre-processing, network and post-processing together).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StageTime {
+    pub stage: String,
+    pub seconds: f64,
+    pub calls: u64,
 }
 
 /// Open-vocabulary tagging (RAM in DovSG): the class names present in an image.
