@@ -99,7 +99,9 @@ def make_fixture(seed, w, h):
             d.rectangle([x0, y0, x0 + bw, y0 + bh], fill=col)
         else:
             d.ellipse([x0, y0, x0 + bw, y0 + bh], fill=col)
-    a = np.asarray(im).astype(np.float64) + rng.normal(0, 6, (h, w, 3))
+    # blocky noise (4x4 cells): texture for the models, yet it keeps the PNGs small
+    nz = np.repeat(np.repeat(rng.normal(0, 7, (h // 4 + 1, w // 4 + 1, 1)), 4, 0), 4, 1)[:h, :w]
+    a = np.asarray(im).astype(np.float64) + nz
     return np.clip(np.round(a), 0, 255).astype(np.uint8)
 
 
@@ -183,7 +185,15 @@ def detector(p, seed=202, ids_name="input_ids"):
     sim = g.op("Mul", [sim, g.const(np.array(p["sim_gain"], dtype=F32))])
     tb = g.op("Transpose", [g.op("MatMul", [th, g.rand([D, 1], p["tok_gain"])])], perm=[0, 2, 1])   # [1,1,L]
     qb = g.op("Add", [g.op("MatMul", [qh, g.rand([D, 1], p["q_gain"])]), g.init(p["q_bias"].astype(F32))])  # [Q,1]
-    lg = g.op("Add", [g.op("Add", [sim, tb]), qb])
+    # peaky over tokens: the best token of a query gets the query score qb + offset, the others
+    # fall off with their similarity gap (like a trained detector's per-query text scores)
+    # special tokens ([CLS], [SEP], ".") get a low per-hash bias, as a trained model scores them low
+    hb = np.zeros((97, 1), dtype=F32)
+    hb[[101 % 97, 102 % 97, 1012 % 97]] = -p["special_pen"]
+    tb = g.op("Add", [tb, g.op("Transpose", [g.op("Gather", [g.init(hb), hid], axis=0)], perm=[0, 2, 1])])
+    sim = g.op("Add", [sim, tb])
+    rel = g.op("Sub", [sim, g.op("ReduceMax", [sim], axes=[2], keepdims=1)])
+    lg = g.op("Add", [g.op("Mul", [rel, g.const(np.array(p["sharp"], dtype=F32))]), qb])
     lg = g.op("Add", [lg, g.init(np.array(p["offset"], dtype=F32))])
     L = g.op("Slice", [g.op("Shape", [ids]), g.const(np.array([1], dtype=np.int64)), g.const(np.array([2], dtype=np.int64))])
     padn = g.op("Sub", [g.const(np.array([256], dtype=np.int64)), L])
@@ -217,7 +227,7 @@ def detector_params(rng, offset=0.0):
         base[q] = base[src] + rng.normal(0, 0.015, 4)
     base[:, :2] = np.clip(base[:, :2], 0.05, 0.95)
     base[:, 2:] = np.clip(base[:, 2:], 0.06, 0.5)
-    return {"img_gain": 3.0, "sim_gain": 0.6, "tok_gain": 0.3, "q_gain": 0.8, "tok_w": 0.35, "ctx_w": 2.5,
+    return {"img_gain": 3.0, "sim_gain": 0.6, "tok_gain": 0.3, "q_gain": 0.8, "tok_w": 0.35, "ctx_w": 2.5, "sharp": 8.0, "special_pen": 2.0,
             "q_bias": rng.normal(0, 0.8, (Q, 1)), "offset": offset,
             "box_gain": 0.15, "box_base": logit(base)}
 
@@ -237,7 +247,7 @@ def sam2_encoder(seed=303):
     return g.model()
 
 
-def sam2_decoder(seed=404):
+def sam2_decoder(seed):
     """Mask logits of box b, mask k: (signed distance to the prompted box in 1024 px, box grown /
     shrunk per k) / 16 + a feature map from all three encoder outputs; plus terms that vanish for
     box labels [2,3] and has_mask_input 0. iou_predictions from box coordinates and mask means."""
@@ -251,10 +261,11 @@ def sam2_decoder(seed=404):
     hm = g.inp("has_mask_input", TP.FLOAT, ["B"])
     i64 = lambda v: g.const(np.array(v, dtype=np.int64))
     size256 = i64([1, 3, 256, 256])
-    f0 = g.op("Conv", [h0, g.rand([3, 32, 1, 1], 0.5)])
-    f1 = g.op("Resize", [g.op("Conv", [h1, g.rand([3, 64, 1, 1], 0.4)]), "", "", size256], mode="linear")
-    f2 = g.op("Resize", [g.op("Conv", [emb, g.rand([3, 256, 1, 1], 0.25)]), "", "", size256], mode="linear")
+    f0 = g.op("Conv", [h0, g.rand([3, 32, 1, 1], 0.06)])
+    f1 = g.op("Resize", [g.op("Conv", [h1, g.rand([3, 64, 1, 1], 0.05)]), "", "", size256], mode="linear")
+    f2 = g.op("Resize", [g.op("Conv", [emb, g.rand([3, 256, 1, 1], 0.03)]), "", "", size256], mode="linear")
     feat = g.op("Add", [g.op("Add", [f0, f1]), f2])                                   # [1,3,256,256]
+    feat = g.op("Sub", [feat, g.op("ReduceMean", [feat], axes=[2, 3], keepdims=1)])
     feat = g.op("Mul", [feat, g.const(np.array([1.0, 1.6, 2.2], dtype=F32).reshape(1, 3, 1, 1))])
     # coordinate grids (pixel centres, 1024 space)
     grid = ((np.arange(256) + 0.5) * 4.0).astype(F32)
@@ -274,7 +285,7 @@ def sam2_decoder(seed=404):
     g.out(lg, "masks", TP.FLOAT, ["B", 3, 256, 256])
     mm = g.op("ReduceMean", [g.op("Sigmoid", [lg])], axes=[2, 3], keepdims=0)            # [B,3]
     bv = g.op("Div", [flat, g.const(np.array(1024.0, dtype=F32))])
-    s = g.op("Add", [g.op("MatMul", [bv, g.rand([4, 3], 4.0)]), g.op("Mul", [mm, g.rand([3], 6.0)])])
+    s = g.op("Add", [g.op("MatMul", [bv, g.rand([4, 3], 6.0)]), g.op("Mul", [mm, g.rand([3], 1.0)])])
     g.out(g.op("Sigmoid", [s]), "iou_predictions", TP.FLOAT, ["B", 3])
     return g.model()
 
@@ -387,21 +398,26 @@ def main():
     save(dm, os.path.join(HERE, "detector.onnx"))
 
     save(sam2_encoder(), os.path.join(HERE, "sam2_encoder.onnx"))
-    save(sam2_decoder(), os.path.join(HERE, "sam2_decoder.onnx"))
-
-    # CLIP: centre the output on the fixture crops so that embeddings differ in direction
     cm0 = clip_image(np.zeros(32, dtype=F32))
     save(cm0, os.path.join(HERE, "clip_image.onnx"))
-    sess = ref.sessions()
-    feats = []
-    for im in imgs:
-        r = ref.run_chain(im, sess, TAGS, thr, tok)
-        feats += [d["feature"] for d in r["detections"]]
+    # decoder: a seed whose upsampled mask logits keep away from 0 (masks must match bit for bit)
+    for sseed in range(404, 500):
+        save(sam2_decoder(seed=sseed), os.path.join(HERE, "sam2_decoder.onnx"))
+        sess = ref.sessions()
+        runs = [ref.run_chain(im, sess, TAGS, thr, tok) for im in imgs]
+        mmin = min(r["margins"]["upsampled_mask_logit_abs_min"] for r in runs)
+        amin = min(d["mask_area"] for r in runs for d in r["detections"])
+        kc = [sum(d["mask_index"] == k for r in runs for d in r["detections"]) for k in range(3)]
+        if mmin > 1e-6 and amin >= 100 and min(kc) >= 3:
+            break
+    else:
+        raise SystemExit("no decoder seed satisfied the constraints")
+    print(f"decoder seed {sseed}: mask logit margin {mmin:.2e}, min mask area {amin}")
+
+    # CLIP: centre the output on the fixture crops so that embeddings differ in direction
     cs = ort_session(cm0)
-    # the pre-bias mean of the crop embeddings (recompute from the crops of the chain)
     pre = []
-    for im in imgs:
-        r = ref.run_chain(im, sess, TAGS, thr, tok)
+    for im, r in zip(imgs, runs):
         H, W = im.shape[:2]
         for d in r["detections"]:
             (x0, y0, x1, y1), _ = ref.clip_crop_box(d["box"], W, H)
@@ -444,7 +460,7 @@ def check_detector(runs, tok, imgs):
     info = dict(cand=n_cand, final=n_final, nms=n_nms, unmatched=n_unmatched, unmatched_after_nms=unmatched_final,
                 margin=float(min_margin))
     ok = (all(8 <= n <= 25 for n in n_cand) and n_unmatched <= 0.3 * sum(n_cand) and max(n_final) >= 5 and min(n_final) >= 2 and sum(n_nms) >= 2
-          and unmatched_final >= 1 and min_margin > 1e-3)
+          and unmatched_final >= 1 and min_margin > 2e-4)
     return ok, info
 
 

@@ -83,7 +83,8 @@ def stats(a):
 
 def sigmoid32(x):
     x = np.asarray(x, dtype=F32)
-    return (F32(1.0) / (F32(1.0) + np.exp(-x))).astype(F32)
+    with np.errstate(over="ignore"):   # exp(+inf) for the -inf logit columns -> probability 0
+        return (F32(1.0) / (F32(1.0) + np.exp(-x))).astype(F32)
 
 
 def to_float_normalised(u8_hwc, mean, std):
@@ -527,6 +528,16 @@ def main():
                        "nms_threshold": NMS_THRESHOLD, "clip_padding": CLIP_PADDING,
                        "masked_weight": MASKED_WEIGHT, "mask_threshold": 0.0},
         "fixtures": fixtures,
+        "bad_models": [
+            {"file": "bad/detector_renamed_input_ids.onnx", "model": "detector",
+             "defect": "input `input_ids` renamed to `token_ids` (otherwise the good detector)"},
+            {"file": "bad/tagger_float64_input.onnx", "model": "tagger",
+             "defect": "input `image` is float64 (tensor(double)) instead of float32"},
+            {"file": "bad/clip_image_rank3_input.onnx", "model": "clip_image",
+             "defect": "input `image` has rank 3 [N,3,50176] instead of rank 4 [N,3,224,224]"},
+            {"file": "bad/not_onnx.onnx", "model": "any",
+             "defect": "1024 random bytes, not an ONNX protobuf (onnxruntime: INVALID_PROTOBUF)"},
+        ],
     }
     with open(os.path.join(HERE, "reference.json"), "w") as f:
         json.dump(out, f, indent=1)

@@ -45,7 +45,9 @@ impl FrameTopics {
             });
         }
         check::<Image>(reader, &t.color)?;
-        let use_det = config.sync.use_detections;
+        // The `onnx` backend detects on the colour frames itself: detection topics are not read.
+        let use_det = config.sync.use_detections
+            && config.perception.backend == crate::config::PerceptionBackend::Labels;
         Ok(Self {
             color: t.color.clone(),
             depth: check::<Image>(reader, &t.depth)?,

@@ -97,6 +97,8 @@ pub enum TextBackend {
 pub enum ImageBackend {
     /// Masked colour + gradient histogram, a stand-in for CLIP (not CLIP).
     Histogram,
+    /// The CLIP image tower of the models file (`clip_image`, ONNX Runtime).
+    Clip,
 }
 
 /// Features of detections (DovSG `compute_clip_features`).
@@ -248,6 +250,90 @@ pub struct PerceptionConfig {
     pub onnx: OnnxConfig,
 }
 
+/// DovSG's tag filter (its RAM class-list code): tags containing these are dropped.
+pub const DOVSG_REMOVE_SUBSTRINGS: [&str; 49] = [
+    "room",
+    "kitchen",
+    "office",
+    "house",
+    "home",
+    "building",
+    "corner",
+    "shadow",
+    "carpet",
+    "photo",
+    "shade",
+    "stall",
+    "space",
+    "aquarium",
+    "apartment",
+    "image",
+    "city",
+    "blue",
+    "skylight",
+    "hallway",
+    "bureau",
+    "modern",
+    "salon",
+    "doorway",
+    "wall lamp",
+    "wood floor",
+    "floor",
+    "ladder",
+    "sink",
+    "counter top",
+    "door",
+    "screen door",
+    "hardwood",
+    "shower curtain",
+    "curtain",
+    "slide",
+    "peak",
+    "closet",
+    "man",
+    "woman",
+    "child",
+    "boy",
+    "girl",
+    "person",
+    "human",
+    "drawer",
+    "food",
+    "vegetable",
+    "fruit",
+];
+
+/// DovSG's classes added to every frame's tags (the objects of its experiments).
+pub const DOVSG_ADD_CLASSES: [&str; 23] = [
+    "handle",
+    "Bottled Coke",
+    "Canned Beer",
+    "apple",
+    "potato",
+    "green toy",
+    "blue bottle",
+    "green container",
+    "blue and grey umbrella",
+    "blue toy",
+    "pen",
+    "orange",
+    "eggplant",
+    "yellow bottle",
+    "corn",
+    "chili pepper",
+    "small scissors",
+    "keys",
+    "green container",
+    "cabinet",
+    "long table",
+    "big table",
+    "plate",
+];
+
+fn strings(v: &[&str]) -> Vec<String> {
+    v.iter().map(|s| s.to_string()).collect()
+}
+
 impl Default for PerceptionConfig {
     fn default() -> Self {
         Self {
@@ -255,8 +341,8 @@ impl Default for PerceptionConfig {
             models: PathBuf::from("models/models.toml"),
             tagger: TaggerKind::Ram,
             fixed_classes: Vec::new(),
-            remove_substrings: Vec::new(),
-            add_classes: Vec::new(),
+            remove_substrings: strings(&DOVSG_REMOVE_SUBSTRINGS),
+            add_classes: strings(&DOVSG_ADD_CLASSES),
             box_threshold: 0.2,
             text_threshold: 0.2,
             nms_iou: 0.5,

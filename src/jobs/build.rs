@@ -140,7 +140,8 @@ impl super::Report for BuildReport {
     }
 }
 
-/// Detections of one frame through the labels backend, the 2D filters and the embedders.
+/// Detections of one frame through the configured backend (`labels`: the bag's detections;
+/// `onnx`: the model chain on the colour image), the 2D filters and the embedders.
 pub fn perceive(
     frame: &RgbdFrame,
     models: &Models,
@@ -148,10 +149,19 @@ pub fn perceive(
     labels: &mut LabelCounts,
     filters: &mut FilterTotals,
 ) -> Result<Vec<Detection>, JobError> {
-    let Some(fd) = &frame.detections else {
-        return Ok(Vec::new());
+    let raw = match &models.chain {
+        Some(chain) => {
+            use crate::perception::FramePerception;
+            let mut chain = chain.lock().map_err(|_| JobError::ChainPoisoned)?;
+            chain.perceive(&frame.rgb)?
+        }
+        None => {
+            let Some(fd) = &frame.detections else {
+                return Ok(Vec::new());
+            };
+            detections_from_labels(fd, frame.rgb.width, frame.rgb.height, labels)
+        }
     };
-    let raw = detections_from_labels(fd, frame.rgb.width, frame.rgb.height, labels);
     let depth = DepthView {
         depth: &frame.depth_m,
         camera: &frame.camera,
@@ -300,7 +310,7 @@ pub fn build_map(config: &Config, opts: &BuildOptions) -> Result<BuildReport, Jo
             continue;
         }
         last_stamp = frame.stamp_ns;
-        any_detections |= frame.detections.is_some();
+        any_detections |= frame.detections.is_some() || models.chain.is_some();
         let detections = times.time("perception", || {
             perceive(&frame, &models, config, &mut labels, &mut filters)
         })?;

@@ -56,6 +56,8 @@ pub enum JobError {
     PngFrame { frame: usize, frames: usize },
     #[error("text model unavailable: {reason}")]
     ModelUnavailable { reason: ModelUnavailable },
+    #[error("the perception chain is unusable: a previous frame panicked inside it")]
+    ChainPoisoned,
     #[error("cannot write {path}: {source}")]
     Write {
         path: PathBuf,
@@ -143,7 +145,8 @@ impl JobError {
             | JobError::Sim(_)
             | JobError::Write { .. }
             | JobError::Json { .. }
-            | JobError::Read { .. } => false,
+            | JobError::Read { .. }
+            | JobError::ChainPoisoned => false,
             JobError::Navigate(e) => e.is_input(),
             JobError::Robot(e) => matches!(
                 e,

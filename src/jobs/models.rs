@@ -4,17 +4,21 @@
 //! ever makes).
 
 use super::{JobError, ModelUnavailable};
-use crate::config::Config;
+use crate::config::{Config, PerceptionBackend};
+use crate::perception::onnx::OnnxChain;
 use crate::perception::{
     CachedTextEmbedder, ImageEmbedder, TextEmbedder, image_embedder_from_config, resolve_model_dir,
     text_embedder_from_config,
 };
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
-/// The embedders of the perception stage.
+/// The embedders of the perception stage, and the detection chain when
+/// `perception.backend = "onnx"` (the `labels` backend reads detections from the frames).
 pub struct Models {
     pub text: CachedTextEmbedder<Box<dyn TextEmbedder>>,
     pub image: Box<dyn ImageEmbedder>,
+    pub chain: Option<Mutex<OnnxChain>>,
 }
 
 impl Models {
@@ -23,7 +27,11 @@ impl Models {
     pub fn load(config: &Config, offline: bool) -> Result<Self, JobError> {
         Ok(Self {
             text: text_embedder_from_config(&config.embedding, offline)?,
-            image: image_embedder_from_config(&config.embedding),
+            image: image_embedder_from_config(&config.embedding, &config.perception)?,
+            chain: match config.perception.backend {
+                PerceptionBackend::Labels => None,
+                PerceptionBackend::Onnx => Some(Mutex::new(OnnxChain::load(&config.perception)?)),
+            },
         })
     }
 }

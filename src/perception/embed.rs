@@ -56,18 +56,20 @@ impl ImageCrop {
 
 /// The pixel rectangle `(x0, y0, x1, y1)`, half-open, of `bbox` grown by `padding_px` on each
 /// side and clipped to the image (DovSG: the padding shrinks where the image ends). Fractional
-/// box edges are rounded outwards. `None` when nothing of it lies in the image.
+/// edges are rounded as PIL's `Image.crop` rounds the padded box (Python `round`, halves to
+/// even), which DovSG's crop goes through. `None` when nothing of it lies in the image.
 pub fn crop_box(
     bbox: &BoxPx,
     padding_px: u32,
     image_width: u32,
     image_height: u32,
 ) -> Option<(u32, u32, u32, u32)> {
-    let pad = padding_px as f32;
-    let x0 = (bbox.x_min - pad).floor().max(0.0);
-    let y0 = (bbox.y_min - pad).floor().max(0.0);
-    let x1 = (bbox.x_max + pad).ceil().min(image_width as f32);
-    let y1 = (bbox.y_max + pad).ceil().min(image_height as f32);
+    let pad = padding_px as f64;
+    let round = crate::perception::onnx::round_half_even;
+    let x0 = round((bbox.x_min as f64 - pad).max(0.0));
+    let y0 = round((bbox.y_min as f64 - pad).max(0.0));
+    let x1 = round((bbox.x_max as f64 + pad).min(image_width as f64));
+    let y1 = round((bbox.y_max as f64 + pad).min(image_height as f64));
     (x0 < x1 && y0 < y1).then_some((x0 as u32, y0 as u32, x1 as u32, y1 as u32))
 }
 
@@ -260,8 +262,11 @@ mod tests {
     #[test]
     fn crop_box_pads_and_clips() {
         let b = BoxPx::new(30.5, 5.0, 50.2, 40.0).expect("finite");
-        assert_eq!(crop_box(&b, 20, 640, 480), Some((10, 0, 71, 60)));
+        // 10.5 rounds to even 10, 70.2 to 70 (PIL's crop of the padded box).
+        assert_eq!(crop_box(&b, 20, 640, 480), Some((10, 0, 70, 60)));
         assert_eq!(crop_box(&b, 20, 60, 480), Some((10, 0, 60, 60)));
+        let half = BoxPx::new(31.5, 5.0, 50.5, 40.0).expect("finite");
+        assert_eq!(crop_box(&half, 20, 640, 480), Some((12, 0, 70, 60)));
         let outside = BoxPx::new(700.0, 0.0, 710.0, 10.0).expect("finite");
         assert_eq!(crop_box(&outside, 0, 640, 480), None);
     }

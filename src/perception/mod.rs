@@ -20,6 +20,7 @@ mod histogram;
 pub mod labels;
 mod minilm;
 pub mod onnx;
+pub mod resample;
 mod text;
 
 pub use detection::{BoxDetection, BoxPx, Detection, Mask};
@@ -32,7 +33,7 @@ pub use histogram::HistogramEmbedder;
 pub use minilm::{MiniLmEmbedder, resolve_model_dir};
 pub use text::{CachedTextEmbedder, HashedTextEmbedder, cosine, l2_normalize};
 
-use crate::config::{EmbeddingConfig, ImageBackend, TextBackend};
+use crate::config::{EmbeddingConfig, ImageBackend, PerceptionConfig, TextBackend};
 use crate::geometry::image::RgbImage;
 use std::path::PathBuf;
 
@@ -96,6 +97,27 @@ pub enum PerceptionError {
     },
     #[error("image crop #{index} has no pixels")]
     EmptyCrop { index: usize },
+    #[error(
+        "ONNX Runtime library {path}: {message} (fetch it with models/fetch_onnxruntime.sh, or \
+         name it in perception.onnx.library or ORT_DYLIB_PATH)"
+    )]
+    OnnxLibrary { path: PathBuf, message: String },
+    #[error("models file {path}: {message}")]
+    ModelsFile { path: PathBuf, message: String },
+    #[error("{path}: {message}")]
+    OnnxModel { path: PathBuf, message: String },
+    #[error("{path}: tensor `{tensor}`: {fault}")]
+    OnnxSignature {
+        path: PathBuf,
+        tensor: String,
+        fault: String,
+    },
+    #[error("{path}: run failed: {message}")]
+    OnnxRun { path: PathBuf, message: String },
+    #[error("{path}: {fault}")]
+    ModelData { path: PathBuf, fault: String },
+    #[error("image resampling: {0}")]
+    Resample(#[from] resample::ResampleError),
     #[error("{stage} returned {found} results for {expected} inputs")]
     Count {
         stage: String,
@@ -207,11 +229,26 @@ pub fn text_embedder_from_config(
     Ok(CachedTextEmbedder::new(inner, config.text_cache_capacity))
 }
 
-/// The image embedder the config asks for.
-pub fn image_embedder_from_config(config: &EmbeddingConfig) -> Box<dyn ImageEmbedder> {
-    match config.image_backend {
+/// The image embedder the config asks for (`clip`: the `clip_image` entry of the models file).
+pub fn image_embedder_from_config(
+    config: &EmbeddingConfig,
+    perception: &PerceptionConfig,
+) -> Result<Box<dyn ImageEmbedder>, PerceptionError> {
+    Ok(match config.image_backend {
         ImageBackend::Histogram => Box::new(HistogramEmbedder::new()),
-    }
+        ImageBackend::Clip => {
+            let file = onnx::ModelsFile::load(&onnx::models_path(perception))?;
+            let entry = file
+                .clip_image
+                .as_ref()
+                .ok_or_else(|| PerceptionError::ModelsFile {
+                    path: file.path.clone(),
+                    message: "`[clip_image]` is missing (embedding.image_backend = \"clip\")"
+                        .into(),
+                })?;
+            Box::new(onnx::ClipImageEmbedder::open(entry, &perception.onnx)?)
+        }
+    })
 }
 
 impl<T: TextEmbedder + ?Sized> TextEmbedder for Box<T> {

@@ -23,6 +23,7 @@ mod navigate_ros;
 mod perception_image;
 mod perception_minilm;
 mod perception_model_errors;
+mod perception_onnx;
 mod planning_cli;
 mod planning_config;
 mod planning_llm;

@@ -14,6 +14,7 @@ use proptest::collection::vec;
 use proptest::prelude::*;
 
 pub mod netns;
+pub mod onnx;
 
 pub fn f64s() -> impl Strategy<Value = f64> {
     prop_oneof![

@@ -1,0 +1,141 @@
+//! The open_clip ViT-H-14 image tower on crops of detections.
+//!
+//! Pre-processing follows `open_clip.transform.image_transform(224, is_train=False)`:
+//! `Resize(224, BICUBIC)` of the shorter side (PIL), `CenterCrop(224)`, RGB, `ToTensor`,
+//! `Normalize(OPENAI_DATASET_MEAN, OPENAI_DATASET_STD)`; each feature is L2-normalised as
+//! `encode_image(normalize=True)` does. The crops themselves (box + 20 px, masked and plain) and
+//! their fusion come from `embed_detections`.
+
+use super::detector::round_half_even;
+use super::models_file::ModelEntry;
+use super::runtime::{OnnxModel, take_f32};
+use super::tagger::tensor;
+use crate::config::OnnxConfig;
+use crate::geometry::image::RgbImage;
+use crate::perception::resample::{self, Filter};
+use crate::perception::{ImageCrop, ImageEmbedder, PerceptionError, l2_normalize};
+use std::sync::Mutex;
+
+pub struct ClipImageEmbedder {
+    model: Mutex<OnnxModel>,
+    image_name: String,
+    embedding_name: String,
+    size: u32,
+    mean: [f32; 3],
+    std: [f32; 3],
+    dim: usize,
+    name: String,
+}
+
+impl ClipImageEmbedder {
+    pub fn open(entry: &ModelEntry, onnx: &OnnxConfig) -> Result<Self, PerceptionError> {
+        let (mean, std) = entry.normalisation()?;
+        let size = entry.size()?;
+        let model = OnnxModel::open(
+            "clip_image",
+            entry,
+            &entry.file_path(),
+            &["image"],
+            &["embedding"],
+            onnx,
+        )?;
+        let dim = entry
+            .outputs
+            .get("embedding")
+            .and_then(|s| s.shape.last().copied())
+            .filter(|&d| d > 0)
+            .ok_or_else(|| PerceptionError::ModelsFile {
+                path: entry.models_file.clone(),
+                message: "`clip_image.outputs.embedding.shape` must end in the feature size".into(),
+            })? as usize;
+        let name = entry
+            .file
+            .file_stem()
+            .map(|s| format!("clip-onnx-{}", s.to_string_lossy()))
+            .unwrap_or_else(|| "clip-onnx".into());
+        Ok(Self {
+            model: Mutex::new(model),
+            image_name: entry.input("image"),
+            embedding_name: entry.output("embedding"),
+            size,
+            mean,
+            std,
+            dim,
+            name,
+        })
+    }
+
+    /// The network input of one crop: shorter side to `size` (bicubic), centre crop.
+    pub fn preprocess(&self, image: &RgbImage) -> Result<Vec<f32>, PerceptionError> {
+        let s = self.size;
+        let (w, h) = (image.width, image.height);
+        // torchvision `_compute_resized_output_size` for an int size: the longer side truncated.
+        let (nw, nh) = if w <= h {
+            (s, (s as f64 * h as f64 / w as f64) as u32)
+        } else {
+            ((s as f64 * w as f64 / h as f64) as u32, s)
+        };
+        let resized = resample::resize_u8_pil(image, nw, nh, Filter::Bicubic)?;
+        let top = round_half_even((nh as f64 - s as f64) / 2.0).max(0.0) as u32;
+        let left = round_half_even((nw as f64 - s as f64) / 2.0).max(0.0) as u32;
+        let mut crop = RgbImage::new(s, s);
+        for v in 0..s.min(nh) {
+            let src = (((top + v) * nw + left) * 3) as usize;
+            let dst = (v * s * 3) as usize;
+            let n = (s.min(nw) * 3) as usize;
+            crop.data[dst..dst + n].copy_from_slice(&resized.data[src..src + n]);
+        }
+        Ok(resample::to_chw_normalized(&crop, self.mean, self.std)?)
+    }
+}
+
+impl ImageEmbedder for ClipImageEmbedder {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn dim(&self) -> usize {
+        self.dim
+    }
+
+    fn embed_crops(&self, crops: &[ImageCrop]) -> Result<Vec<Vec<f32>>, PerceptionError> {
+        if crops.is_empty() {
+            return Ok(Vec::new());
+        }
+        let s = self.size as usize;
+        let mut x = Vec::with_capacity(crops.len() * 3 * s * s);
+        for (i, c) in crops.iter().enumerate() {
+            if c.image.width == 0 || c.image.height == 0 {
+                return Err(PerceptionError::EmptyCrop { index: i });
+            }
+            let img = if c.mask.is_some() {
+                c.masked_image()
+            } else {
+                c.image.clone()
+            };
+            x.extend(self.preprocess(&img)?);
+        }
+        let n = crops.len();
+        let mut model = self.model.lock().map_err(|_| PerceptionError::OnnxRun {
+            path: std::path::PathBuf::from(&self.name),
+            message: "the session lock was poisoned by a panic".into(),
+        })?;
+        let input = tensor(&model, vec![n as i64, 3, s as i64, s as i64], x)?;
+        let path = model.path.clone();
+        let out = model.run(vec![(self.image_name.clone(), input.into())])?;
+        let (_, data) = take_f32(
+            &out,
+            &path,
+            &self.embedding_name,
+            &[Some(n), Some(self.dim)],
+        )?;
+        Ok(data
+            .chunks_exact(self.dim)
+            .map(|f| {
+                let mut f = f.to_vec();
+                l2_normalize(&mut f);
+                f
+            })
+            .collect())
+    }
+}
