@@ -161,6 +161,34 @@ pub enum Command {
     Plan(PlanArgs),
     /// Find the object of the memory a phrase means ("the pen on the cabinet").
     Locate(LocateArgs),
+    /// Detections as a service: copy a bag adding the detections and instance masks of every
+    /// colour frame (what `map build`'s labels backend reads), or, with --live, publish them
+    /// for each frame of the colour topic over ROS 2 until SIGINT or SIGTERM.
+    Perceive(PerceiveArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct PerceiveArgs {
+    /// The input bag (.mcap); it needs the colour topic (config `topics.color`).
+    #[arg(long, required_unless_present = "live", conflicts_with = "live")]
+    pub bag: Option<PathBuf>,
+    /// The output bag: the input unchanged plus `topics.detections` and
+    /// `topics.detection_masks` (written as OUT.partial, renamed when complete).
+    #[arg(long, required_unless_present = "live", conflicts_with = "live")]
+    pub out: Option<PathBuf>,
+    /// Leave out the input's own detection topics and write them anew (without it, an input
+    /// that has them is refused).
+    #[arg(long, conflicts_with = "live")]
+    pub replace: bool,
+    /// Chunk compression of the output: zstd, lz4 or none.
+    #[arg(long, default_value = "zstd", value_parser = compression, conflicts_with = "live")]
+    pub compression: Compression,
+    /// A ROS 2 node instead: colour in, detections and masks out (domain: config
+    /// `ros.domain_id`, `ROS_DOMAIN_ID` wins).
+    #[arg(long)]
+    pub live: bool,
+    #[command(flatten)]
+    pub output: OutputArgs,
 }
 
 #[derive(Subcommand, Debug)]

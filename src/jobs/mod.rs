@@ -12,6 +12,7 @@ pub mod grasp;
 pub mod locate;
 pub mod models;
 pub mod navigate;
+pub mod perceive;
 pub mod plan;
 pub mod rollback;
 pub mod sim_robot;

@@ -20,6 +20,7 @@ mod ik_success;
 mod memory_e2e;
 mod navigate_cli;
 mod navigate_ros;
+mod perceive_cli;
 mod perception_image;
 mod perception_minilm;
 mod perception_model_errors;

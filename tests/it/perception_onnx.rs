@@ -277,3 +277,134 @@ fn a_missing_runtime_library_is_an_error_not_a_panic() {
     };
     assert!(e.contains("/nonexistent/libonnxruntime.so.1.32.0"), "{e}");
 }
+
+fn synth_home(dir: &std::path::Path) -> std::path::PathBuf {
+    use dovsg::bag::Compression;
+    use dovsg::jobs::synth::{SynthOptions, synth};
+    use dovsg::sim::NoiseSelection;
+    let out = dir.join("home");
+    synth(
+        &dovsg::config::Config::default(),
+        &SynthOptions {
+            seed: 5,
+            out: out.clone(),
+            frames: Some(12),
+            noise: NoiseSelection::none(),
+            compression: Compression::Lz4,
+            quiet: true,
+            png_frames: Vec::new(),
+        },
+    )
+    .expect("synth");
+    out
+}
+
+fn config_file(dir: &std::path::Path, models: &std::path::Path, extra: &str) -> std::path::PathBuf {
+    let path = dir.join("onnx.toml");
+    let text = format!(
+        "[perception]\nbackend = \"onnx\"\nmodels = \"{}\"\n{extra}\n[embedding]\nimage_backend = \"clip\"\n",
+        models.display()
+    );
+    std::fs::write(&path, text).expect("write config");
+    path
+}
+
+fn dovsg(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_dovsg"))
+        .args(["--log", "warn"])
+        .args(args)
+        .output()
+        .expect("run dovsg")
+}
+
+/// `perception.backend = "onnx"`: `map build` runs the chain on the colour frames of a bag that
+/// carries no detections, and CLIP gives the image features; a model of the wrong signature
+/// exits 2 naming the file and the tensor, before any frame is read.
+#[test]
+fn map_build_runs_the_chain_itself_and_refuses_a_bad_model() {
+    let _ = tiny_config();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let home = synth_home(dir.path());
+    let bag = home.join("scan.mcap");
+    let tiny = crate_root().join("models/tiny/models.toml");
+    let config = config_file(dir.path(), &tiny, "");
+    let memory = dir.path().join("memory");
+    let args = |config: &std::path::Path, memory: &std::path::Path| -> Vec<String> {
+        [
+            "map",
+            "build",
+            "--bag",
+            &bag.display().to_string(),
+            "--memory",
+            &memory.display().to_string(),
+            "--config",
+            &config.display().to_string(),
+            "--offline",
+            "--quiet",
+            "--json",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let a = args(&config, &memory);
+    let out = dovsg(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "map build failed: {stderr}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&out.stdout).expect("map build prints JSON");
+    let input = summary["filters"]["input"].as_u64().unwrap_or(0);
+    let kept = summary["filters"]["kept"].as_u64().unwrap_or(0);
+    assert!(input > 0 && kept > 0, "the chain's detections: {summary}");
+    assert!(summary["keyframes"].as_u64().unwrap_or(0) > 0, "{summary}");
+
+    // The same chain as a service: `perceive` writes the detections into a copy of the bag
+    // (replacing the synthetic labels), and `map build` maps them with the `labels` backend.
+    let perceived = dir.path().join("perceived.mcap");
+    let out = dovsg(&[
+        "--config",
+        &config.display().to_string(),
+        "perceive",
+        "--bag",
+        &bag.display().to_string(),
+        "--out",
+        &perceived.display().to_string(),
+        "--replace",
+        "--quiet",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "perceive failed: {stderr}");
+    for stage in ["tagger", "detector", "segmenter"] {
+        assert!(
+            stderr.contains(stage),
+            "per-stage times on stderr: {stderr}"
+        );
+    }
+    let labels_config = dir.path().join("labels.toml");
+    std::fs::write(&labels_config, "[perception]\nbackend = \"labels\"\n").expect("config");
+    let mut a = args(&labels_config, &dir.path().join("memory-labels"));
+    a[3] = perceived.display().to_string();
+    let out = dovsg(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "map build on the perceived bag: {stderr}"
+    );
+    let from_bag: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    // The service and the in-process chain saw the same frames and detected the same things.
+    assert_eq!(
+        from_bag["filters"]["input"], summary["filters"]["input"],
+        "{from_bag}"
+    );
+
+    let (_bad_dir, bad) = with_bad("detector", "detector_renamed_input_ids.onnx");
+    let config = config_file(dir.path(), &bad.perception.models, "");
+    let a = args(&config, &dir.path().join("memory-bad"));
+    let out = dovsg(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("detector_renamed_input_ids.onnx") && stderr.contains("input_ids"),
+        "{stderr}"
+    );
+}

@@ -64,29 +64,35 @@ impl ClipImageEmbedder {
             name,
         })
     }
+}
 
-    /// The network input of one crop: shorter side to `size` (bicubic), centre crop.
-    pub fn preprocess(&self, image: &RgbImage) -> Result<Vec<f32>, PerceptionError> {
-        let s = self.size;
-        let (w, h) = (image.width, image.height);
-        // torchvision `_compute_resized_output_size` for an int size: the longer side truncated.
-        let (nw, nh) = if w <= h {
-            (s, (s as f64 * h as f64 / w as f64) as u32)
-        } else {
-            ((s as f64 * w as f64 / h as f64) as u32, s)
-        };
-        let resized = resample::resize_u8_pil(image, nw, nh, Filter::Bicubic)?;
-        let top = round_half_even((nh as f64 - s as f64) / 2.0).max(0.0) as u32;
-        let left = round_half_even((nw as f64 - s as f64) / 2.0).max(0.0) as u32;
-        let mut crop = RgbImage::new(s, s);
-        for v in 0..s.min(nh) {
-            let src = (((top + v) * nw + left) * 3) as usize;
-            let dst = (v * s * 3) as usize;
-            let n = (s.min(nw) * 3) as usize;
-            crop.data[dst..dst + n].copy_from_slice(&resized.data[src..src + n]);
-        }
-        Ok(resample::to_chw_normalized(&crop, self.mean, self.std)?)
+/// The network input of one crop: shorter side to `size` (bicubic, PIL), centre crop,
+/// `ToTensor`, `Normalize`.
+pub fn preprocess(
+    image: &RgbImage,
+    size: u32,
+    mean: [f32; 3],
+    std: [f32; 3],
+) -> Result<Vec<f32>, PerceptionError> {
+    let s = size;
+    let (w, h) = (image.width, image.height);
+    // torchvision `_compute_resized_output_size` for an int size: the longer side truncated.
+    let (nw, nh) = if w <= h {
+        (s, (s as f64 * h as f64 / w as f64) as u32)
+    } else {
+        ((s as f64 * w as f64 / h as f64) as u32, s)
+    };
+    let resized = resample::resize_u8_pil(image, nw, nh, Filter::Bicubic)?;
+    let top = round_half_even((nh as f64 - s as f64) / 2.0).max(0.0) as u32;
+    let left = round_half_even((nw as f64 - s as f64) / 2.0).max(0.0) as u32;
+    let mut crop = RgbImage::new(s, s);
+    for v in 0..s.min(nh) {
+        let src = (((top + v) * nw + left) * 3) as usize;
+        let dst = (v * s * 3) as usize;
+        let n = (s.min(nw) * 3) as usize;
+        crop.data[dst..dst + n].copy_from_slice(&resized.data[src..src + n]);
     }
+    Ok(resample::to_chw_normalized(&crop, mean, std)?)
 }
 
 impl ImageEmbedder for ClipImageEmbedder {
@@ -113,7 +119,7 @@ impl ImageEmbedder for ClipImageEmbedder {
             } else {
                 c.image.clone()
             };
-            x.extend(self.preprocess(&img)?);
+            x.extend(preprocess(&img, self.size, self.mean, self.std)?);
         }
         let n = crops.len();
         let mut model = self.model.lock().map_err(|_| PerceptionError::OnnxRun {

@@ -149,9 +149,7 @@ impl GroundingDino {
             return Ok(Vec::new());
         }
         let prompt = self.prompt(classes)?;
-        let (ow, oh) = resized_size(image.width, image.height, self.size, self.max_size);
-        let resized = resample::resize_u8_pil(image, ow, oh, Filter::Bilinear)?;
-        let x = resample::to_chw_normalized(&resized, self.mean, self.std)?;
+        let (ow, oh, x) = preprocess(image, self.size, self.max_size, self.mean, self.std)?;
         let l = prompt.input_ids.len();
         let li = l as i64;
         let m = &self.model;
@@ -189,7 +187,21 @@ impl GroundingDino {
         let q = shape[1];
         let (_, boxes) = take_f32(&out, &path, &boxes_name, &[Some(1), Some(q), Some(4)])?;
         drop(out);
-        let raw = self.decode_queries(&logits, &boxes, q, &prompt, classes, image)?;
+        let params = DecodeParams {
+            box_threshold: self.box_threshold,
+            text_threshold: self.text_threshold,
+            width: image.width,
+            height: image.height,
+        };
+        let raw = decode(
+            &logits,
+            &boxes,
+            t,
+            &prompt,
+            classes,
+            &self.tokenizer,
+            params,
+        )?;
         let kept = nms(raw, self.nms_iou);
         Ok(kept
             .into_iter()
@@ -202,55 +214,97 @@ impl GroundingDino {
             })
             .collect())
     }
+}
 
-    fn decode_queries(
-        &self,
-        logits: &[f32],
-        boxes: &[f32],
-        q: usize,
-        prompt: &Prompt,
-        classes: &[String],
-        image: &RgbImage,
-    ) -> Result<Vec<RawBox>, PerceptionError> {
-        let t = self.max_text_len;
-        let l = prompt.input_ids.len();
-        // `phrases2classes` tests the classes as given against the lower-case phrase.
-        let classes_of = |phrase: &str| -> Option<usize> {
-            classes.iter().position(|c| phrase.contains(c.as_str()))
-        };
-        let (w, h) = (image.width as f32, image.height as f32);
-        let mut out = Vec::new();
-        for k in 0..q {
-            let row = &logits[k * t..(k + 1) * t];
-            let scores: Vec<f32> = row.iter().map(|&v| sigmoid(v)).collect();
-            let best = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            if best <= self.box_threshold {
-                continue;
-            }
-            // get_phrases_from_posmap: [CLS] (position 0) and positions >= 255 never count.
-            let ids: Vec<u32> = (1..l.min(255))
-                .filter(|&p| scores[p] > self.text_threshold)
-                .map(|p| prompt.input_ids[p] as u32)
-                .collect();
-            let phrase = self
-                .tokenizer
-                .decode(&ids, false)
-                .map_err(|source| PerceptionError::Tokenize { index: k, source })?
-                .replace('.', "");
-            let b = &boxes[k * 4..k * 4 + 4];
-            let (cx, cy, bw, bh) = (b[0] * w, b[1] * h, b[2] * w, b[3] * h);
-            let Some(bbox) = BoxPx::new(cx - 0.5 * bw, cy - 0.5 * bh, cx + 0.5 * bw, cy + 0.5 * bh)
-            else {
-                continue;
-            };
-            out.push(RawBox {
-                bbox,
-                score: best,
-                class: classes_of(&phrase),
-                phrase,
-            });
+/// The network input: Grounding DINO's resize (shorter side `size`, longer at most
+/// `max_size`), PIL bilinear, `ToTensor`, `Normalize`. Returns the resized width and height too.
+pub fn preprocess(
+    image: &RgbImage,
+    size: u32,
+    max_size: u32,
+    mean: [f32; 3],
+    std: [f32; 3],
+) -> Result<(u32, u32, Vec<f32>), PerceptionError> {
+    let (ow, oh) = resized_size(image.width, image.height, size, max_size);
+    let resized = resample::resize_u8_pil(image, ow, oh, Filter::Bilinear)?;
+    Ok((ow, oh, resample::to_chw_normalized(&resized, mean, std)?))
+}
+
+/// Thresholds and the original image size for [`decode`].
+#[derive(Debug, Clone, Copy)]
+pub struct DecodeParams {
+    pub box_threshold: f32,
+    pub text_threshold: f32,
+    pub width: u32,
+    pub height: u32,
+}
+
+/// The queries above the box threshold with their phrases, classes and pixel boxes
+/// (`predict` + `predict_with_classes`); `t` is the logits' text length (256).
+pub fn decode(
+    logits: &[f32],
+    boxes: &[f32],
+    t: usize,
+    prompt: &Prompt,
+    classes: &[String],
+    tokenizer: &Tokenizer,
+    params: DecodeParams,
+) -> Result<Vec<RawBox>, PerceptionError> {
+    let l = prompt.input_ids.len();
+    let q = boxes.len() / 4;
+    if logits.len() != q * t {
+        return Err(PerceptionError::Dimension {
+            what: "detector logits".into(),
+            expected: q * t,
+            found: logits.len(),
+        });
+    }
+    // `phrases2classes` tests the classes as given against the lower-case phrase.
+    let classes_of = |phrase: &str| -> Option<usize> {
+        classes.iter().position(|c| phrase.contains(c.as_str()))
+    };
+    let (w, h) = (params.width as f32, params.height as f32);
+    let mut out = Vec::new();
+    let mut scores = vec![0f32; t];
+    for k in 0..q {
+        let row = &logits[k * t..(k + 1) * t];
+        let mut best = f32::NEG_INFINITY;
+        for (s, &v) in scores.iter_mut().zip(row) {
+            *s = sigmoid(v);
+            best = best.max(*s);
         }
-        Ok(out)
+        if best <= params.box_threshold {
+            continue;
+        }
+        // get_phrases_from_posmap: [CLS] (position 0) and positions >= 255 never count.
+        let ids: Vec<u32> = (1..l.min(255).min(t))
+            .filter(|&p| scores[p] > params.text_threshold)
+            .map(|p| prompt.input_ids[p] as u32)
+            .collect();
+        let phrase = tokenizer
+            .decode(&ids, false)
+            .map_err(|source| PerceptionError::Tokenize { index: k, source })?
+            .replace('.', "");
+        let b = &boxes[k * 4..k * 4 + 4];
+        let (cx, cy, bw, bh) = (b[0] * w, b[1] * h, b[2] * w, b[3] * h);
+        let Some(bbox) = BoxPx::new(cx - 0.5 * bw, cy - 0.5 * bh, cx + 0.5 * bw, cy + 0.5 * bh)
+        else {
+            continue;
+        };
+        out.push(RawBox {
+            bbox,
+            score: best,
+            class: classes_of(&phrase),
+            phrase,
+        });
+    }
+    Ok(out)
+}
+
+/// The tokenizer of the prompt (for tools and benches that decode without a session).
+impl GroundingDino {
+    pub fn tokenizer(&self) -> &Tokenizer {
+        &self.tokenizer
     }
 }
 

@@ -11,11 +11,22 @@ mod segmenter;
 mod tagger;
 
 pub use clip::ClipImageEmbedder;
-pub use detector::{GroundingDino, Prompt, RawBox, caption, nms, resized_size, round_half_even};
+pub use detector::{
+    DecodeParams, GroundingDino, Prompt, RawBox, caption, decode, nms, resized_size,
+    round_half_even, special_token_masks,
+};
 pub use models_file::{DType, ModelEntry, ModelsFile, TensorSpec};
 pub use runtime::{LIBRARY_FILE, OnnxModel, ensure_runtime, library_path};
-pub use segmenter::{Sam2, upsample_mask};
+pub use segmenter::{Sam2, best_index, upsample_mask};
 pub use tagger::{RamTagger, class_list};
+
+/// Each network's pre-processing without its session (benches and tools).
+pub mod preprocess {
+    pub use super::clip::preprocess as clip;
+    pub use super::detector::preprocess as detector;
+    pub use super::segmenter::preprocess as sam2;
+    pub use super::tagger::preprocess as tagger;
+}
 
 use super::{Detection, FramePerception, PerceptionError, StageTime};
 use crate::config::{PerceptionConfig, TaggerKind};

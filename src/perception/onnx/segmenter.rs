@@ -164,20 +164,7 @@ impl Sam2 {
 
     fn encode(&mut self, image: &RgbImage) -> Result<Features, PerceptionError> {
         let s = self.size as usize;
-        let (w, h) = (image.width as usize, image.height as usize);
-        let mut chw = vec![0f32; 3 * w * h];
-        for (p, px) in image.data.chunks_exact(3).enumerate() {
-            for c in 0..3 {
-                chw[c * w * h + p] = px[c] as f32 / 255.0;
-            }
-        }
-        let mut x = resample::resize_f32_aa(&chw, 3, h, w, s, s)?;
-        for c in 0..3 {
-            let (m, sd) = (self.mean[c], self.std[c]);
-            for v in &mut x[c * s * s..(c + 1) * s * s] {
-                *v = (*v - m) / sd;
-            }
-        }
+        let x = preprocess(image, self.size, self.mean, self.std)?;
         let input = tensor(&self.encoder, vec![1, 3, s as i64, s as i64], x)?;
         let path = self.encoder.path.clone();
         let names = self.features.clone();
@@ -192,8 +179,34 @@ impl Sam2 {
     }
 }
 
+/// The encoder input (`SAM2Transforms`): `x / 255`, antialiased bilinear resize of the float
+/// image straight to `size` x `size`, then `Normalize`.
+pub fn preprocess(
+    image: &RgbImage,
+    size: u32,
+    mean: [f32; 3],
+    std: [f32; 3],
+) -> Result<Vec<f32>, PerceptionError> {
+    let s = size as usize;
+    let (w, h) = (image.width as usize, image.height as usize);
+    let mut chw = vec![0f32; 3 * w * h];
+    for (p, px) in image.data.chunks_exact(3).enumerate() {
+        for c in 0..3 {
+            chw[c * w * h + p] = px[c] as f32 / 255.0;
+        }
+    }
+    let mut x = resample::resize_f32_aa(&chw, 3, h, w, s, s)?;
+    for c in 0..3 {
+        let (m, sd) = (mean[c], std[c]);
+        for v in &mut x[c * s * s..(c + 1) * s * s] {
+            *v = (*v - m) / sd;
+        }
+    }
+    Ok(x)
+}
+
 /// The first index of the largest value (torch `argmax`).
-fn best_index(v: &[f32]) -> usize {
+pub fn best_index(v: &[f32]) -> usize {
     let mut best = 0;
     for (i, &x) in v.iter().enumerate() {
         if x > v[best] {

@@ -77,8 +77,7 @@ impl RamTagger {
     /// The tags above their thresholds, in tag-list order.
     pub fn tag(&mut self, image: &RgbImage) -> Result<Vec<String>, PerceptionError> {
         let s = self.size;
-        let resized = resample::resize_u8_pil(image, s, s, Filter::Bilinear)?;
-        let x = resample::to_chw_normalized(&resized, self.mean, self.std)?;
+        let x = preprocess(image, s, self.mean, self.std)?;
         let input = tensor(&self.model, vec![1, 3, s as i64, s as i64], x)?;
         let path = self.model.path.clone();
         let logits_name = self.logits_name.clone();
@@ -95,6 +94,17 @@ impl RamTagger {
             .map(|(_, tag)| tag.clone())
             .collect())
     }
+}
+
+/// The network input: `Resize((size, size))` bilinear (PIL), `ToTensor`, `Normalize`.
+pub fn preprocess(
+    image: &RgbImage,
+    size: u32,
+    mean: [f32; 3],
+    std: [f32; 3],
+) -> Result<Vec<f32>, PerceptionError> {
+    let resized = resample::resize_u8_pil(image, size, size, Filter::Bilinear)?;
+    Ok(resample::to_chw_normalized(&resized, mean, std)?)
 }
 
 /// DovSG's classes of a frame from its tags: tags containing a removed substring go, then the
