@@ -347,25 +347,16 @@ fn run(cli: Cli) -> Result<(), Failure> {
 
 /// `perceive`: the bag copy or the live node, with the ONNX chain of `perception.models`.
 fn perceive(config: &Config, args: &PerceiveArgs) -> Result<(), Failure> {
-    use jobs::perceive::{PerceiveError, PerceiveOptions, perceive_bag, perceive_live};
+    use jobs::perceive::{PerceiveOptions, perceive_bag, perceive_live};
     let load = || -> Result<Box<dyn dovsg::perception::FramePerception>, _> {
         Ok(Box::new(dovsg::perception::onnx::OnnxChain::load(
             &config.perception,
         )?))
     };
-    let failure = |e: PerceiveError, context: &str| {
-        let bad_input = e.is_bad_input();
-        let e = anyhow::Error::new(e).context(context.to_string());
-        if bad_input {
-            Failure::Input(e)
-        } else {
-            Failure::Runtime(e)
-        }
-    };
     if args.live {
         let stop = stop_on_signals()?;
-        let report = perceive_live(config, &stop, load).map_err(|e| failure(e, "perceive"))?;
-        return emit(Ok(report), args.output.json, "perceive");
+        let report = perceive_live(config, &stop, load).map_err(JobError::from);
+        return emit(report, args.output.json, "perceive");
     }
     let (Some(bag), Some(out)) = (&args.bag, &args.out) else {
         return Err(Failure::Input(anyhow::anyhow!(
@@ -380,8 +371,11 @@ fn perceive(config: &Config, args: &PerceiveArgs) -> Result<(), Failure> {
         quiet: args.output.quiet,
     };
     let context = format!("perceive {}", bag.display());
-    let report = perceive_bag(config, &opts, load).map_err(|e| failure(e, &context))?;
-    emit(Ok(report), args.output.json, &context)
+    emit(
+        perceive_bag(config, &opts, load).map_err(JobError::from),
+        args.output.json,
+        &context,
+    )
 }
 
 /// Prints a job's report (JSON when asked or when the command only has JSON), or turns its

@@ -10,7 +10,7 @@ pub mod writer;
 
 pub use frames::{BagFrames, FrameTopics, decode_input};
 pub use info::{BagInfo, Recovery, TopicInfo};
-pub use reader::{BagReader, MessageIter, RawMessage};
+pub use reader::{BagReader, ChannelInfo, MessageIter, RawMessage};
 pub use writer::BagWriter;
 
 use crate::msg::MsgError;
@@ -79,9 +79,11 @@ pub enum BagError {
     #[error("topic {topic} was first written with type {first}, now with {now}")]
     TopicTypeChanged {
         topic: String,
-        first: &'static str,
+        first: String,
         now: &'static str,
     },
+    #[error("topic {topic} already has a channel in the bag being written")]
+    TopicExists { topic: String },
 }
 
 /// What is wrong with one chunk.

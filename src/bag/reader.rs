@@ -25,6 +25,10 @@ pub struct ChannelInfo {
     pub schema_name: String,
     /// `ros2msg` for ROS 2 bags.
     pub schema_encoding: String,
+    /// The schema record's id: 0 when the channel has none, or when a cut-off file lost it.
+    pub schema_id: u16,
+    /// The schema record's bytes (for `ros2msg`, the message definition text).
+    pub schema_data: Arc<[u8]>,
     /// Channel metadata (rosbag2: `offered_qos_profiles`, `topic_type_hash`).
     pub metadata: BTreeMap<String, String>,
 }
@@ -309,10 +313,20 @@ impl BagReader {
             self.profile = header.0;
             self.library = header.1;
         }
+        // One copy of each schema's bytes, shared by its channels.
+        let mut schema_data: BTreeMap<u16, Arc<[u8]>> = BTreeMap::new();
         for (id, c) in &summary.channels {
-            let (schema_name, schema_encoding) = match &c.schema {
-                Some(s) => (s.name.clone(), s.encoding.clone()),
-                None => (String::new(), String::new()),
+            let (schema_name, schema_encoding, schema_id, data) = match &c.schema {
+                Some(s) => (
+                    s.name.clone(),
+                    s.encoding.clone(),
+                    s.id,
+                    schema_data
+                        .entry(s.id)
+                        .or_insert_with(|| Arc::from(&*s.data))
+                        .clone(),
+                ),
+                None => (String::new(), String::new(), 0, Arc::from(&[][..])),
             };
             self.channels.insert(
                 *id,
@@ -322,6 +336,8 @@ impl BagReader {
                     message_encoding: c.message_encoding.clone(),
                     schema_name,
                     schema_encoding,
+                    schema_id,
+                    schema_data: data,
                     metadata: c.metadata.clone(),
                 },
             );
@@ -501,7 +517,8 @@ fn mcap_header(map: &[u8]) -> Result<(String, String), ()> {
 /// State of a linear scan.
 #[derive(Default)]
 struct Scan {
-    schemas: BTreeMap<u16, (String, String)>,
+    /// Schema records by id: name, encoding, bytes.
+    schemas: BTreeMap<u16, (String, String, Arc<[u8]>)>,
     channels: BTreeMap<u16, mcap::records::Channel>,
     counts: BTreeMap<u16, u64>,
     time_range: Option<(u64, u64)>,
@@ -527,10 +544,10 @@ impl Scan {
 
     fn definition(&mut self, opcode: u8, body: &[u8]) {
         match mcap::parse_record(opcode, body) {
-            Ok(mcap::records::Record::Schema { header, .. }) => {
+            Ok(mcap::records::Record::Schema { header, data }) => {
                 self.schemas
                     .entry(header.id)
-                    .or_insert((header.name, header.encoding));
+                    .or_insert_with(|| (header.name, header.encoding, Arc::from(&*data)));
             }
             Ok(mcap::records::Record::Channel(c)) => {
                 self.channels.entry(c.id).or_insert(c);
@@ -565,8 +582,13 @@ impl Scan {
         self.channels
             .iter()
             .map(|(id, c)| {
-                let (schema_name, schema_encoding) =
-                    self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                let (schema_name, schema_encoding, schema_id, schema_data) =
+                    match self.schemas.get(&c.schema_id) {
+                        Some((name, encoding, data)) => {
+                            (name.clone(), encoding.clone(), c.schema_id, data.clone())
+                        }
+                        None => (String::new(), String::new(), 0, Arc::from(&[][..])),
+                    };
                 (
                     *id,
                     ChannelInfo {
@@ -575,6 +597,8 @@ impl Scan {
                         message_encoding: c.message_encoding.clone(),
                         schema_name,
                         schema_encoding,
+                        schema_id,
+                        schema_data,
                         metadata: c.metadata.clone(),
                     },
                 )

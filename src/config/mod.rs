@@ -305,7 +305,7 @@ mod tests {
             c.validate().expect_err("0").key(),
             "embedding.text_batch_size"
         );
-        let e = Config::from_toml_str("[embedding]\ntext_backend = \"clip\"\n").expect_err("enum");
+        let e = Config::from_toml_str("[embedding]\ntext_backend = \"bert\"\n").expect_err("enum");
         assert_eq!(e.key(), "embedding.text_backend");
     }
 

@@ -89,6 +89,9 @@ pub enum TextBackend {
     Minilm,
     /// Offline hashed vectors: exact class-name identity, no semantics.
     Hashed,
+    /// CLIP text of the bare class name, DovSG's text feature: the text tower of the models
+    /// file (`clip_text` of `perception.models`, ONNX Runtime), in CLIP's space.
+    Clip,
 }
 
 /// Which image embedder gives the visual features of Eq. 6.

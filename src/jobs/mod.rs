@@ -86,6 +86,8 @@ pub enum JobError {
     Plan(#[from] crate::planning::PlanError),
     #[error(transparent)]
     Grounding(#[from] crate::planning::grounding::GroundingError),
+    #[error(transparent)]
+    Perceive(#[from] perceive::PerceiveError),
     #[error(
         "nothing in the memory matches `{phrase}`: {}; best candidates: {}",
         locate::not_found_text(*reason),
@@ -163,6 +165,7 @@ impl JobError {
                 matches!(e, crate::planning::grounding::GroundingError::Phrase { .. })
             }
             JobError::NotFound { .. } => false,
+            JobError::Perceive(e) => e.is_bad_input(),
         }
     }
 }

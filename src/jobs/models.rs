@@ -26,7 +26,7 @@ impl Models {
     /// (`embedding.image_backend`).
     pub fn load(config: &Config, offline: bool) -> Result<Self, JobError> {
         Ok(Self {
-            text: text_embedder_from_config(&config.embedding, offline)?,
+            text: text_embedder_from_config(&config.embedding, &config.perception, offline)?,
             image: image_embedder_from_config(&config.embedding, &config.perception)?,
             chain: match config.perception.backend {
                 PerceptionBackend::Labels => None,

@@ -5,7 +5,7 @@
 //! [`FramePerception`] (the ONNX chain in the binary, a test chain in tests).
 
 use super::progress_bar;
-use crate::bag::{BagError, BagReader, Compression, RawMessage};
+use crate::bag::{BagError, BagReader, BagWriter, Compression};
 use crate::config::Config;
 use crate::geometry::image::MaskImage;
 use crate::input::image::{mask_to_msg, rgb_from_msg};
@@ -15,13 +15,9 @@ use crate::msg::vision_msgs::{
     BoundingBox2D, Detection2D, Detection2DArray, ObjectHypothesis, ObjectHypothesisWithPose,
     Point2D, Pose2D,
 };
-use crate::msg::{self, RosMessage};
 use crate::perception::{Detection, FramePerception, PerceptionError, StageTime};
 use crate::ros::{self, Node, RosError};
 use serde::Serialize;
-use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::{BufWriter, Read, Seek};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -35,18 +31,13 @@ pub enum PerceiveError {
     TopicsPresent { bag: PathBuf, topics: String },
     #[error("--out {out} is the input bag")]
     SameFile { out: PathBuf },
-    #[error("{bag}: the schema of {topic} ({schema}) cannot be read (no summary, no record)")]
-    SchemaUnreadable {
-        bag: PathBuf,
-        topic: String,
-        schema: String,
-    },
     #[error("perception model: {0}")]
     Model(PerceptionError),
     #[error("colour frame at {stamp_ns} ns: {source}")]
     Perceive {
         stamp_ns: u64,
-        source: PerceptionError,
+        /// Boxed: keeps `PerceiveError` (and `JobError`, which holds it) small.
+        source: Box<PerceptionError>,
     },
     #[error(transparent)]
     Ros(#[from] RosError),
@@ -347,7 +338,10 @@ fn perceive_image(
     };
     let detections = perception
         .perceive(&rgb)
-        .map_err(|source| PerceiveError::Perceive { stamp_ns, source })?;
+        .map_err(|source| PerceiveError::Perceive {
+            stamp_ns,
+            source: Box::new(source),
+        })?;
     counts.perceived += 1;
     Ok(Some(labels_of(
         &detections,
@@ -356,261 +350,6 @@ fn perceive_image(
         rgb.height,
         counts,
     )))
-}
-
-/// An MCAP copy of a bag: the input's schemas, channels (ids kept) and messages (sequence,
-/// log and publish times kept) byte for byte, plus typed messages on new channels, with the
-/// chunking and compression of `bag::BagWriter`. Written to `OUT.partial`, renamed at the end.
-pub struct BagCopy {
-    path: PathBuf,
-    partial: PathBuf,
-    inner: mcap::Writer<BufWriter<File>>,
-    /// New channels: topic -> (channel id, messages written).
-    added: BTreeMap<String, (u16, u32)>,
-    buf: Vec<u8>,
-}
-
-impl BagCopy {
-    pub fn create(path: &Path, compression: Compression) -> Result<Self, BagError> {
-        let mut partial = path.as_os_str().to_owned();
-        partial.push(".partial");
-        let partial = PathBuf::from(partial);
-        let io = |source| BagError::WriteIo {
-            path: path.to_path_buf(),
-            source,
-        };
-        let file = File::create(&partial).map_err(io)?;
-        let options = mcap::WriteOptions::new()
-            .profile("ros2")
-            .library(concat!("dovsg ", env!("CARGO_PKG_VERSION")))
-            .compression(match compression {
-                Compression::None => None,
-                Compression::Zstd => Some(mcap::Compression::Zstd),
-                Compression::Lz4 => Some(mcap::Compression::Lz4),
-            })
-            .chunk_size(Some(4 * 1024 * 1024))
-            // One thread, as `BagWriter`: the output cannot depend on the core count.
-            .compression_threads(0);
-        let inner = options
-            .create(BufWriter::with_capacity(1 << 20, file))
-            .map_err(|source| BagError::Write {
-                path: path.to_path_buf(),
-                source,
-            })?;
-        Ok(Self {
-            path: path.to_path_buf(),
-            partial,
-            inner,
-            added: BTreeMap::new(),
-            buf: Vec::new(),
-        })
-    }
-
-    fn mcap_err(&self) -> impl FnOnce(mcap::McapError) -> BagError + '_ {
-        |source| BagError::Write {
-            path: self.path.clone(),
-            source,
-        }
-    }
-
-    /// Copies the schema and channel records of every channel of `reader` but those `skip`
-    /// names, ids kept.
-    fn copy_definitions(&mut self, reader: &BagReader, skip: &[&str]) -> Result<(), PerceiveError> {
-        let schemas = read_schemas(reader)?;
-        for c in reader
-            .channels()
-            .filter(|c| !skip.contains(&c.topic.as_str()))
-        {
-            let schema_id = match schemas.get(&c.id) {
-                Some(s) => self
-                    .inner
-                    .add_schema_with_id(s.id, &s.name, &s.encoding, &s.data)
-                    .map_err(self.mcap_err())?,
-                None if c.schema_name.is_empty() => 0,
-                None => {
-                    return Err(PerceiveError::SchemaUnreadable {
-                        bag: reader.path().to_path_buf(),
-                        topic: c.topic.clone(),
-                        schema: c.schema_name.clone(),
-                    });
-                }
-            };
-            self.inner
-                .add_channel_with_id(c.id, schema_id, &c.topic, &c.message_encoding, &c.metadata)
-                .map_err(self.mcap_err())?;
-        }
-        Ok(())
-    }
-
-    /// Adds a channel of `M` (ros2msg schema, cdr) with the given channel metadata.
-    fn add_channel<M: RosMessage>(
-        &mut self,
-        topic: &str,
-        metadata: &BTreeMap<String, String>,
-    ) -> Result<(), BagError> {
-        let text = msg::schema_text::<M>();
-        let schema_id = self
-            .inner
-            .add_schema(M::TYPE_NAME, "ros2msg", text.as_bytes())
-            .map_err(self.mcap_err())?;
-        let id = self
-            .inner
-            .add_channel(schema_id, topic, "cdr", metadata)
-            .map_err(self.mcap_err())?;
-        self.added.insert(topic.to_string(), (id, 0));
-        Ok(())
-    }
-
-    /// Copies one message as stored.
-    fn copy(&mut self, m: &RawMessage<'_>) -> Result<(), BagError> {
-        let header = mcap::records::MessageHeader {
-            channel_id: m.channel.id,
-            sequence: m.sequence,
-            log_time: m.log_time,
-            publish_time: m.publish_time,
-        };
-        self.inner
-            .write_to_known_channel(&header, m.data())
-            .map_err(self.mcap_err())
-    }
-
-    /// Writes `msg` on a channel made by [`BagCopy::add_channel`] (publish time = log time).
-    fn write<M: RosMessage>(
-        &mut self,
-        topic: &str,
-        msg: &M,
-        log_time: u64,
-    ) -> Result<(), BagError> {
-        let Some((channel_id, count)) = self.added.get_mut(topic) else {
-            return Err(BagError::MissingTopic {
-                topic: topic.to_string(),
-            });
-        };
-        let header = mcap::records::MessageHeader {
-            channel_id: *channel_id,
-            sequence: *count,
-            log_time,
-            publish_time: log_time,
-        };
-        *count = count.wrapping_add(1);
-        msg::encode_into(msg, &mut self.buf).map_err(|source| BagError::Encode {
-            topic: topic.to_string(),
-            source,
-        })?;
-        let path = &self.path;
-        self.inner
-            .write_to_known_channel(&header, &self.buf)
-            .map_err(|source| BagError::Write {
-                path: path.clone(),
-                source,
-            })
-    }
-
-    /// Removes the partial file (a run that failed leaves no half bag behind).
-    pub fn abandon(self) {
-        let partial = self.partial.clone();
-        drop(self);
-        // Nothing more can be done about a file that cannot be removed.
-        let _ = std::fs::remove_file(partial);
-    }
-
-    /// Writes the summary and footer, flushes, and renames the file into place.
-    pub fn finish(mut self) -> Result<(), BagError> {
-        self.inner.finish().map_err(self.mcap_err())?;
-        let io = |source| BagError::WriteIo {
-            path: self.path.clone(),
-            source,
-        };
-        let mut w = self.inner.into_inner();
-        std::io::Write::flush(&mut w).map_err(io)?;
-        drop(w);
-        std::fs::rename(&self.partial, &self.path).map_err(io)
-    }
-}
-
-/// The schema of each channel of the bag, by channel id: from the summary, or, when the file
-/// has none (cut off), from a linear read up to where every channel's schema was seen.
-fn read_schemas(reader: &BagReader) -> Result<BTreeMap<u16, mcap::Schema<'static>>, BagError> {
-    use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
-    use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader};
-    let path = reader.path();
-    let open = || {
-        File::open(path).map_err(|source| BagError::Open {
-            path: path.to_path_buf(),
-            source,
-        })
-    };
-    let io = |source| BagError::Open {
-        path: path.to_path_buf(),
-        source,
-    };
-    let mut file = open()?;
-    let mut summary = SummaryReader::new();
-    let mut readable = true;
-    while let Some(event) = summary.next_event() {
-        match event {
-            Ok(SummaryReadEvent::ReadRequest(n)) => {
-                let got = file.read(summary.insert(n)).map_err(io)?;
-                summary.notify_read(got);
-            }
-            Ok(SummaryReadEvent::SeekRequest(to)) => {
-                summary.notify_seeked(file.seek(to).map_err(io)?);
-            }
-            Err(_) => {
-                readable = false;
-                break;
-            }
-        }
-    }
-    let mut out = BTreeMap::new();
-    if let Some(s) = readable.then(|| summary.finish()).flatten() {
-        for (id, c) in &s.channels {
-            if let Some(schema) = &c.schema {
-                out.insert(*id, (**schema).clone());
-            }
-        }
-        return Ok(out);
-    }
-    let wanted: Vec<u16> = reader
-        .channels()
-        .filter(|c| !c.schema_name.is_empty())
-        .map(|c| c.id)
-        .collect();
-    let (mut schemas, mut channels) = (BTreeMap::new(), BTreeMap::new());
-    let mut file = open()?;
-    let mut linear = LinearReader::new();
-    while let Some(Ok(event)) = linear.next_event() {
-        match event {
-            LinearReadEvent::ReadRequest(n) => {
-                let got = file.read(linear.insert(n)).map_err(io)?;
-                linear.notify_read(got);
-            }
-            LinearReadEvent::Record { opcode, data } => match mcap::parse_record(opcode, data) {
-                Ok(mcap::records::Record::Schema { header, data }) => {
-                    schemas.entry(header.id).or_insert(mcap::Schema {
-                        id: header.id,
-                        name: header.name,
-                        encoding: header.encoding,
-                        data: std::borrow::Cow::Owned(data.into_owned()),
-                    });
-                }
-                Ok(mcap::records::Record::Channel(c)) => {
-                    channels.entry(c.id).or_insert(c.schema_id);
-                }
-                _ => {}
-            },
-        }
-        let resolved = |id: &u16| channels.get(id).is_some_and(|s| schemas.contains_key(s));
-        if wanted.iter().all(resolved) {
-            break;
-        }
-    }
-    for (channel, schema_id) in channels {
-        if let Some(s) = schemas.get(&schema_id) {
-            out.insert(channel, s.clone());
-        }
-    }
-    Ok(out)
 }
 
 /// Checks what `perceive --bag` needs of its input: the colour topic, as sensor_msgs/Image,
@@ -649,7 +388,7 @@ pub fn check_input(
 pub fn perceive_bag_with(
     perception: &mut dyn FramePerception,
     reader: &BagReader,
-    out: &mut BagCopy,
+    out: &mut BagWriter,
     topics: &PerceiveTopics,
     replace: bool,
     bar: &indicatif::ProgressBar,
@@ -662,7 +401,12 @@ pub fn perceive_bag_with(
         .map(|c| c.metadata.clone())
         .unwrap_or_default();
     let ours = [topics.detections.as_str(), topics.masks.as_str()];
-    out.copy_definitions(reader, &ours)?;
+    for c in reader
+        .channels()
+        .filter(|c| !ours.contains(&c.topic.as_str()))
+    {
+        out.copy_channel(c)?;
+    }
     out.add_channel::<Detection2DArray>(&topics.detections, &metadata)?;
     out.add_channel::<Image>(&topics.masks, &metadata)?;
     let (mut counts, mut copied, mut replaced) = (FrameCounts::default(), 0u64, 0u64);
@@ -672,7 +416,13 @@ pub fn perceive_bag_with(
             replaced += 1;
             continue;
         }
-        out.copy(&m)?;
+        out.write_raw(
+            m.channel.id,
+            m.sequence,
+            m.log_time,
+            m.publish_time,
+            m.data(),
+        )?;
         copied += 1;
         if m.channel.topic != topics.color {
             continue;
@@ -725,7 +475,7 @@ pub fn perceive_bag(
         "perceiving",
         opts.quiet,
     );
-    let mut out = BagCopy::create(&opts.out, opts.compression)?;
+    let mut out = BagWriter::create_atomic(&opts.out, opts.compression)?;
     let done = perceive_bag_with(
         &mut *perception,
         &reader,
@@ -832,7 +582,7 @@ pub fn perceive_live(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bag::{BagFrames, BagWriter};
+    use crate::bag::BagFrames;
     use crate::jobs::synth::FrameBagWriter;
     use crate::msg::builtin_interfaces::Time;
     use crate::msg::tf2_msgs::TFMessage;
@@ -934,7 +684,7 @@ mod tests {
 
     fn run(input: &Path, out: &Path, replace: bool) -> Result<FrameCounts, PerceiveError> {
         let reader = BagReader::open(input)?;
-        let mut copy = BagCopy::create(out, Compression::Zstd)?;
+        let mut copy = BagWriter::create_atomic(out, Compression::Zstd)?;
         let topics = PerceiveTopics::from_config(&Config::default());
         let bar = indicatif::ProgressBar::hidden();
         let mut chain = Squares { calls: 0 };
@@ -967,11 +717,10 @@ mod tests {
         assert_eq!((counts.detections, counts.hidden_by_overlap), (12, 0));
 
         let (a, b) = (BagReader::open(&input)?, BagReader::open(&out)?);
-        let (sa, sb) = (read_schemas(&a)?, read_schemas(&b)?);
         for c in a.channels() {
+            // Id, topic, encodings, metadata and schema record (id, name, bytes) kept.
             let d = b.channel(&c.topic).ok_or("channel lost")?;
             assert_eq!(c, d, "{}", c.topic);
-            assert_eq!(sa.get(&c.id), sb.get(&d.id), "{}", c.topic);
             assert_eq!(
                 messages(&a, &c.topic)?,
                 messages(&b, &c.topic)?,
@@ -1027,8 +776,10 @@ mod tests {
         }
         assert_eq!(frames, 6);
 
-        // Deterministic: the same input gives the same bytes.
-        let again = dir.path().join("again.mcap");
+        // Deterministic: the same input gives the same bytes (under the same file name, which
+        // the rosbag2 metadata record names).
+        std::fs::create_dir(dir.path().join("again"))?;
+        let again = dir.path().join("again").join("out.mcap");
         run(&input, &again, false)?;
         assert_eq!(std::fs::read(&out)?, std::fs::read(&again)?);
         Ok(())

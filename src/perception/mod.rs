@@ -4,7 +4,8 @@
 //!
 //! Backends (DESIGN §6):
 //! - text: [`MiniLmEmbedder`] (all-MiniLM-L6-v2 run by candle, the default) and
-//!   [`HashedTextEmbedder`] (offline, exact class-name identity, no semantics);
+//!   [`HashedTextEmbedder`] (offline, exact class-name identity, no semantics) and
+//!   [`onnx::ClipTextEmbedder`] (CLIP text of the bare class name, DovSG's, on ONNX Runtime);
 //!   [`CachedTextEmbedder`] wraps either, since class names are embedded over and over.
 //! - image: [`HistogramEmbedder`], a documented colour/texture stand-in (no CLIP weights can be
 //!   had here); [`embed_detections`] fuses masked and padded crops so CLIP can slot in.
@@ -159,6 +160,11 @@ pub enum TokenizerFault {
     Load(tokenizers::Error),
     #[error("{tokens} tokens, more than the model's vocab_size {vocab_size}")]
     Vocab { tokens: usize, vocab_size: usize },
+    #[error("the vocabulary has neither {token} nor {alias}")]
+    MissingToken {
+        token: &'static str,
+        alias: &'static str,
+    },
 }
 
 /// The whole detection chain of one frame (tagger -> detector -> segmenter, DovSG's order): what
@@ -213,10 +219,12 @@ pub trait TextEmbedder: Send + Sync {
     fn embed(&self, texts: &[&str]) -> Result<Vec<Vec<f32>>, PerceptionError>;
 }
 
-/// The text embedder the config asks for, wrapped in the cache. `offline` forces the hashed
-/// fallback (`--offline`: exact class-name text features).
+/// The text embedder the config asks for, wrapped in the cache (`clip`: the `clip_text` entry
+/// of the models file). `offline` forces the hashed fallback (`--offline`: exact class-name text
+/// features).
 pub fn text_embedder_from_config(
     config: &EmbeddingConfig,
+    perception: &PerceptionConfig,
     offline: bool,
 ) -> Result<CachedTextEmbedder<Box<dyn TextEmbedder>>, PerceptionError> {
     let inner: Box<dyn TextEmbedder> = match (offline, config.text_backend) {
@@ -225,6 +233,21 @@ pub fn text_embedder_from_config(
             &resolve_model_dir(&config.text_model_dir),
             config.text_batch_size,
         )?),
+        (false, TextBackend::Clip) => {
+            let file = onnx::ModelsFile::load(&onnx::models_path(perception))?;
+            let entry = file
+                .clip_text
+                .as_ref()
+                .ok_or_else(|| PerceptionError::ModelsFile {
+                    path: file.path.clone(),
+                    message: "`[clip_text]` is missing (embedding.text_backend = \"clip\")".into(),
+                })?;
+            Box::new(onnx::ClipTextEmbedder::open(
+                entry,
+                &perception.onnx,
+                config.text_batch_size,
+            )?)
+        }
     };
     Ok(CachedTextEmbedder::new(inner, config.text_cache_capacity))
 }

@@ -21,6 +21,7 @@ mod memory_e2e;
 mod navigate_cli;
 mod navigate_ros;
 mod perceive_cli;
+mod perception_clip_text;
 mod perception_image;
 mod perception_minilm;
 mod perception_model_errors;

@@ -122,15 +122,16 @@ fn batching_does_not_change_results() -> Result<(), PerceptionError> {
 #[test]
 fn config_builds_the_cached_model_or_the_offline_fallback() -> Result<(), PerceptionError> {
     ensure_weights();
-    let config = Config::default().embedding;
+    let defaults = Config::default();
+    let (config, perception) = (defaults.embedding, defaults.perception);
     assert_eq!(config.text_backend, TextBackend::Minilm);
-    let online = text_embedder_from_config(&config, false)?;
+    let online = text_embedder_from_config(&config, &perception, false)?;
     assert_eq!(online.name(), "all-minilm-l6-v2");
     let a = online.embed(&["mug", "cup", "mug"])?;
     let b = online.embed(&["cup"])?;
     assert_eq!(a[1], b[0]);
     assert_eq!(online.stats(), (1, 3));
-    let offline = text_embedder_from_config(&config, true)?;
+    let offline = text_embedder_from_config(&config, &perception, true)?;
     assert_eq!(offline.name(), "hashed-v1");
     let o = offline.embed(&["mug", "cup"])?;
     assert!(cosine(&o[0], &o[1]).abs() < 0.3);

@@ -397,6 +397,22 @@ fn map_build_runs_the_chain_itself_and_refuses_a_bad_model() {
         "{from_bag}"
     );
 
+    // A missing runtime library: exit 2 naming it and how to fetch it.
+    let config = config_file(
+        dir.path(),
+        &tiny,
+        "[perception.onnx]\nlibrary = \"/nonexistent/libonnxruntime.so.1.32.0\"\n",
+    );
+    let a = args(&config, &dir.path().join("memory-nolib"));
+    let out = dovsg(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("/nonexistent/libonnxruntime.so.1.32.0")
+            && stderr.contains("fetch_onnxruntime.sh"),
+        "{stderr}"
+    );
+
     let (_bad_dir, bad) = with_bad("detector", "detector_renamed_input_ids.onnx");
     let config = config_file(dir.path(), &bad.perception.models, "");
     let a = args(&config, &dir.path().join("memory-bad"));

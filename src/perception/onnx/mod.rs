@@ -1,9 +1,10 @@
 //! DovSG's perception networks on ONNX Runtime: RAM (tags), Grounding DINO (boxes for the tag
-//! prompt), SAM 2 (a mask per box) and the CLIP image tower, each with its upstream pre- and
+//! prompt), SAM 2 (a mask per box), the CLIP image tower and the CLIP text tower, each with its upstream pre- and
 //! post-processing. The networks are files named in `models/models.toml`; CI runs the same code
 //! on tiny random-weight models with the real exports' signatures (`models/tiny/`).
 
 mod clip;
+mod clip_text;
 mod detector;
 mod models_file;
 mod runtime;
@@ -11,6 +12,7 @@ mod segmenter;
 mod tagger;
 
 pub use clip::ClipImageEmbedder;
+pub use clip_text::{ClipTextEmbedder, open_clip_ids};
 pub use detector::{
     DecodeParams, GroundingDino, Prompt, RawBox, caption, decode, nms, resized_size,
     round_half_even, special_token_masks,

@@ -7,8 +7,9 @@ use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// The whole file. The tagger and the image tower are optional: `perception.tagger = "none"`
-/// needs no tagger, and the histogram image features need no CLIP.
+/// The whole file. The tagger and the CLIP towers are optional: `perception.tagger = "none"`
+/// needs no tagger, the histogram image features need no CLIP image tower, and only
+/// `embedding.text_backend = "clip"` needs the text tower.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelsFile {
@@ -17,6 +18,7 @@ pub struct ModelsFile {
     pub sam2_encoder: ModelEntry,
     pub sam2_decoder: ModelEntry,
     pub clip_image: Option<ModelEntry>,
+    pub clip_text: Option<ModelEntry>,
     #[serde(skip)]
     pub path: PathBuf,
 }
@@ -29,7 +31,8 @@ pub struct ModelEntry {
     pub file: PathBuf,
     /// Where the export comes from (upstream repository and exporter), for people.
     pub source: String,
-    /// `tokenizer.json` of the text encoder (Grounding DINO: BERT uncased WordPiece).
+    /// `tokenizer.json` of the text encoder (Grounding DINO: BERT uncased WordPiece; CLIP text:
+    /// CLIP's byte-level BPE).
     pub tokenizer: Option<PathBuf>,
     /// The tagger's tag list (one per line, output order) and per-tag thresholds.
     pub tags: Option<PathBuf>,
@@ -93,6 +96,7 @@ impl ModelsFile {
             ("sam2_encoder", Some(&mut file.sam2_encoder)),
             ("sam2_decoder", Some(&mut file.sam2_decoder)),
             ("clip_image", file.clip_image.as_mut()),
+            ("clip_text", file.clip_text.as_mut()),
         ] {
             if let Some(e) = entry {
                 e.models_file = path.to_path_buf();
