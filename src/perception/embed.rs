@@ -43,10 +43,12 @@ impl ImageCrop {
     /// The crop with unselected pixels set to black (DovSG's masked crop).
     pub fn masked_image(&self) -> RgbImage {
         let mut out = self.image.clone();
-        for v in 0..out.height {
-            for u in 0..out.width {
-                if !self.is_selected(u, v) {
-                    out.put(u, v, [0, 0, 0]);
+        if let Some(mask) = &self.mask {
+            let n = out.width as usize * out.height as usize;
+            let selected = mask.iter().copied().chain(std::iter::repeat(false));
+            for (px, keep) in out.data.chunks_exact_mut(3).take(n).zip(selected) {
+                if !keep {
+                    px.fill(0);
                 }
             }
         }

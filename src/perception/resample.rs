@@ -30,6 +30,16 @@ pub enum ResampleError {
         expected: usize,
         found: usize,
     },
+    #[error(
+        "window x {}..{}, y {}..{} is empty or leaves the {width}x{height} output",
+        xs.start, xs.end, ys.start, ys.end
+    )]
+    Window {
+        xs: Range<u32>,
+        ys: Range<u32>,
+        width: usize,
+        height: usize,
+    },
     #[error("std of channel {channel} is {value}; it must be finite and non-zero")]
     BadStd { channel: usize, value: f32 },
     #[error("mean of channel {channel} is {value}; it must be finite")]
@@ -128,6 +138,12 @@ impl<W: Copy> Taps<W> {
         start..end.max(start)
     }
 
+    /// The same taps over an input that starts at index `base` (no window reads before it).
+    fn shifted(mut self, base: usize) -> Self {
+        self.windows.iter_mut().for_each(|w| w.start -= base);
+        self
+    }
+
     fn map<V>(self, f: impl Fn(W) -> V) -> Taps<V> {
         Taps {
             windows: self.windows,
@@ -136,17 +152,23 @@ impl<W: Copy> Taps<W> {
     }
 }
 
-/// Pillow's `precompute_coeffs` (libImaging/Resample.c) for a box of the whole axis: support
-/// = filter support * max(scale, 1), centre = (i + 0.5) * scale, bounds rounded by truncating
+/// Pillow's `precompute_coeffs` (libImaging/Resample.c) for a box of the whole axis, for the
+/// outputs `outputs` of `out_size` (each window depends only on its own index): support =
+/// filter support * max(scale, 1), centre = (i + 0.5) * scale, bounds rounded by truncating
 /// `centre -/+ support + 0.5`, weights normalised to sum 1, all in f64 as the C does.
-fn pillow_taps(in_size: usize, out_size: usize, filter: Filter) -> Taps<f64> {
+fn pillow_taps(
+    in_size: usize,
+    out_size: usize,
+    outputs: Range<usize>,
+    filter: Filter,
+) -> Taps<f64> {
     // `(double)(in1 - in0) / outSize` with the box edges as C floats.
     let scale = f64::from(in_size as f32) / out_size as f64;
     let filterscale = scale.max(1.0);
     let support = filter.support() * filterscale;
     let inv_filterscale = 1.0 / filterscale;
-    let mut taps = Taps::with_capacity(out_size, 2 * support.ceil() as usize + 1);
-    for xx in 0..out_size {
+    let mut taps = Taps::with_capacity(outputs.len(), 2 * support.ceil() as usize + 1);
+    for xx in outputs {
         let center = (xx as f64 + 0.5) * scale;
         // C's `(int)` truncates toward zero, as `as` does.
         let start = ((center - support + 0.5) as i64).max(0);
@@ -172,13 +194,31 @@ const PRECISION_BITS: u32 = 32 - 8 - 2;
 /// The rounding term every 8-bit sum starts from (`1 << (PRECISION_BITS - 1)`).
 const HALF: i32 = 1 << (PRECISION_BITS - 1);
 
-/// `normalize_coeffs_8bpc`: weights as fixed point, rounded half away from zero.
-fn to_fixed(k: f64) -> i32 {
-    let one = f64::from(1u32 << PRECISION_BITS);
-    if k < 0.0 {
-        (-0.5 + k * one) as i32
-    } else {
-        (0.5 + k * one) as i32
+/// A fixed-point weight `k` of `normalize_coeffs_8bpc` as `hi * 2^16 + lo`, both halves 16-bit:
+/// a byte times either is a 16-bit multiply, which SSE2 has (it has no 32-bit one).
+#[derive(Clone, Copy, Debug)]
+struct Fixed {
+    lo: i16,
+    hi: i16,
+}
+
+impl Fixed {
+    /// `normalize_coeffs_8bpc`: the weight as fixed point, rounded half away from zero.
+    fn new(k: f64) -> Self {
+        let one = f64::from(1u32 << PRECISION_BITS);
+        let k = if k < 0.0 {
+            (-0.5 + k * one) as i32
+        } else {
+            (0.5 + k * one) as i32
+        };
+        // The low 16 bits as a signed value; the rest is a multiple of 2^16, |k| < 2^23.
+        let lo = k as i16;
+        let hi = ((k - i32::from(lo)) >> 16) as i16;
+        Self { lo, hi }
+    }
+
+    fn get(self) -> i32 {
+        (i32::from(self.hi) << 16) + i32::from(self.lo)
     }
 }
 
@@ -188,24 +228,69 @@ fn clip8(acc: i32) -> u8 {
     (acc >> PRECISION_BITS).clamp(0, 255) as u8
 }
 
-/// `ImagingResampleVertical_8bpc` for 3 bands: `src` holds rows `row_base..` of the input,
-/// `width` pixels wide. Each output row accumulates whole input rows, which vectorises;
-/// integer sums do not depend on the order. They wrap as C's `int` would, but never need to:
-/// bicubic's positive weights sum to at most 1.14 * 2^22, so |sum| < 255 * 1.14 * 2^22 + 2^21
-/// < 0.6 * 2^31.
-fn vertical_u8(src: &[u8], width: usize, row_base: usize, taps: &Taps<i32>, dst: &mut [u8]) {
-    let stride = width * 3;
-    let mut acc = vec![0i32; stride];
-    for ((start, k), out) in taps.iter().zip(dst.chunks_exact_mut(stride)) {
-        acc.fill(HALF);
-        let rows = src[(start - row_base) * stride..].chunks_exact(stride);
-        for (row, &k) in rows.zip(k) {
-            for (a, &v) in acc.iter_mut().zip(row) {
-                *a = a.wrapping_add(i32::from(v).wrapping_mul(k));
-            }
+/// Bytes per block of [`vertical_u8`]: its sums stay in registers across the taps.
+const U8_LANES: usize = 16;
+
+/// One block of `N` outputs of [`vertical_u8`], from `rows` (input row `j` at `j * stride`)
+/// at offset `x`. Pillow's sum `HALF + sum(v * k)` is formed as `(HALF + sum(v * lo)) +
+/// (sum(v * hi) << 16)`: integer sums are exact in any order, the low sum fits an i32, and
+/// only the high sum's low 16 bits survive the shift, so it may wrap in an i16.
+#[inline(always)]
+fn vertical_block_u8<const N: usize>(
+    rows: &[u8],
+    x: usize,
+    stride: usize,
+    k: &[Fixed],
+    out: &mut [u8],
+) {
+    let mut lo = [HALF; N];
+    let mut hi = [0i16; N];
+    for (j, w) in k.iter().enumerate() {
+        let row = &rows[j * stride + x..j * stride + x + N];
+        for ((l, h), &v) in lo.iter_mut().zip(&mut hi).zip(row) {
+            let v = i16::from(v);
+            *l = l.wrapping_add(i32::from(v) * i32::from(w.lo));
+            *h = h.wrapping_add(v.wrapping_mul(w.hi));
         }
-        for (o, &a) in out.iter_mut().zip(&acc) {
-            *o = clip8(a);
+    }
+    for ((o, &l), &h) in out.iter_mut().zip(&lo).zip(&hi) {
+        *o = clip8(l.wrapping_add(i32::from(h) << 16));
+    }
+}
+
+/// `ImagingResampleVertical_8bpc`: `src` holds input rows `row_base..`, `stride` bytes apart;
+/// output row `i` is made of the bytes `cols` of the rows window `i` reads. Sums wrap as C's
+/// `int` would, but never need to: bicubic's positive weights sum to at most 1.14 * 2^22, so
+/// |sum| < 255 * 1.14 * 2^22 + 2^21 < 0.6 * 2^31. Blocks overlap at a row's end rather than
+/// leaving a tail (an output is the same whichever block makes it).
+fn vertical_u8(
+    src: &[u8],
+    stride: usize,
+    cols: Range<usize>,
+    row_base: usize,
+    taps: &Taps<Fixed>,
+    dst: &mut [u8],
+) {
+    let n = cols.len();
+    if n == 0 {
+        return;
+    }
+    for ((start, k), out) in taps.iter().zip(dst.chunks_exact_mut(n)) {
+        let rows = &src[(start - row_base) * stride + cols.start..];
+        if n < U8_LANES {
+            for (x, o) in out.iter_mut().enumerate() {
+                let sum = k.iter().enumerate().fold(HALF, |acc, (j, w)| {
+                    acc.wrapping_add(i32::from(rows[j * stride + x]).wrapping_mul(w.get()))
+                });
+                *o = clip8(sum);
+            }
+            continue;
+        }
+        let mut x = 0;
+        while x < n {
+            let x0 = x.min(n - U8_LANES);
+            vertical_block_u8::<U8_LANES>(rows, x0, stride, k, &mut out[x0..x0 + U8_LANES]);
+            x = x0 + U8_LANES;
         }
     }
 }
@@ -280,10 +365,49 @@ pub fn resize_u8_pil_ordered(
     filter: Filter,
     order: PassOrder,
 ) -> Result<RgbImage, ResampleError> {
+    resize_u8(img, out_w, out_h, filter, order, 0..out_w, 0..out_h)
+}
+
+/// The pixels `xs` x `ys` of [`resize_u8_pil`]`(img, out_w, out_h, filter)`, byte for byte, at
+/// the cost of the window only: each output pixel depends only on its own weights, so a
+/// resize followed by a crop (CLIP's `Resize` + `CenterCrop`) need not make what is cut away.
+/// The pass order is still chosen from the whole sizes, as Pillow does.
+pub fn resize_u8_pil_window(
+    img: &RgbImage,
+    (out_w, out_h): (u32, u32),
+    filter: Filter,
+    xs: Range<u32>,
+    ys: Range<u32>,
+) -> Result<RgbImage, ResampleError> {
+    resize_u8(img, out_w, out_h, filter, PassOrder::Pillow13, xs, ys)
+}
+
+fn resize_u8(
+    img: &RgbImage,
+    out_w: u32,
+    out_h: u32,
+    filter: Filter,
+    order: PassOrder,
+    xs: Range<u32>,
+    ys: Range<u32>,
+) -> Result<RgbImage, ResampleError> {
     let (in_w, in_h) = (img.width as usize, img.height as usize);
     let (ow, oh) = (out_w as usize, out_h as usize);
     check_shape("input image", in_w, in_h, 3, img.data.len())?;
-    let out_len = shape_len("output image", ow, oh, 3)?;
+    shape_len("output image", ow, oh, 3)?;
+    if xs.start >= xs.end || ys.start >= ys.end || xs.end > out_w || ys.end > out_h {
+        return Err(ResampleError::Window {
+            xs,
+            ys,
+            width: ow,
+            height: oh,
+        });
+    }
+    let (xs, ys) = (
+        xs.start as usize..xs.end as usize,
+        ys.start as usize..ys.end as usize,
+    );
+    let (ww, wh) = (xs.len(), ys.len());
     let horizontal_first = match order {
         PassOrder::Pillow12 => true,
         PassOrder::Pillow13 => {
@@ -291,33 +415,51 @@ pub fn resize_u8_pil_ordered(
             !(dh > 0 && dh > dw * 2)
         }
     };
-    let fixed = |n_in, n_out| pillow_taps(n_in, n_out, filter).map(to_fixed);
-    let htaps = (ow != in_w).then(|| fixed(in_w, ow));
-    let vtaps = (oh != in_h).then(|| fixed(in_h, oh));
-    // `ImagingResampleHorizontal_8bpc`, for 3 bands.
-    let horizontal = |src: &[u8], rows, h: &Taps<i32>, dst: &mut [u8]| {
-        horizontal_by_strips::<u8, i32, 3>(src, in_w, rows, h, vertical_u8, dst);
+    let fixed = |n_in, n_out, outs| pillow_taps(n_in, n_out, outs, filter).map(Fixed::new);
+    let htaps = (ow != in_w).then(|| fixed(in_w, ow, xs.clone()));
+    let vtaps = (oh != in_h).then(|| fixed(in_h, oh, ys.clone()));
+    // `ImagingResampleHorizontal_8bpc`, for 3 bands, over `src_w`-pixel rows.
+    let horizontal = |src: &[u8], src_w, rows, h: &Taps<Fixed>, dst: &mut [u8]| {
+        horizontal_by_strips::<u8, Fixed, 3, 16>(src, src_w, rows, h, vertical_u8, dst);
     };
-    let mut out = vec![0u8; out_len];
-    match (&htaps, &vtaps) {
-        (None, None) => out.copy_from_slice(&img.data),
-        (Some(h), None) => horizontal(&img.data, 0..in_h, h, &mut out),
-        (None, Some(v)) => vertical_u8(&img.data, in_w, 0, v, &mut out),
+    let stride = in_w * 3;
+    let mut out = vec![0u8; ww * wh * 3];
+    match (htaps, vtaps) {
+        (None, None) => {
+            for (v, o) in ys.zip(out.chunks_exact_mut(ww * 3)) {
+                o.copy_from_slice(&img.data[v * stride + xs.start * 3..v * stride + xs.end * 3]);
+            }
+        }
+        (Some(h), None) => {
+            horizontal(&img.data, in_w, ys, &h, &mut out);
+        }
+        (None, Some(v)) => {
+            vertical_u8(&img.data, stride, xs.start * 3..xs.end * 3, 0, &v, &mut out);
+        }
         (Some(h), Some(v)) if horizontal_first => {
             let rows = v.span();
-            let mut tmp = vec![0u8; shape_len("intermediate image", ow, rows.len(), 3)?];
-            horizontal(&img.data, rows.clone(), h, &mut tmp);
-            vertical_u8(&tmp, ow, rows.start, v, &mut out);
+            let mut tmp = vec![0u8; ww * rows.len() * 3];
+            horizontal(&img.data, in_w, rows.clone(), &h, &mut tmp);
+            vertical_u8(&tmp, ww * 3, 0..ww * 3, rows.start, &v, &mut out);
         }
         (Some(h), Some(v)) => {
-            let mut tmp = vec![0u8; shape_len("intermediate image", in_w, oh, 3)?];
-            vertical_u8(&img.data, in_w, 0, v, &mut tmp);
-            horizontal(&tmp, 0..oh, h, &mut out);
+            let cols = h.span();
+            let mut tmp = vec![0u8; cols.len() * wh * 3];
+            vertical_u8(
+                &img.data,
+                stride,
+                cols.start * 3..cols.end * 3,
+                0,
+                &v,
+                &mut tmp,
+            );
+            let h = h.shifted(cols.start);
+            horizontal(&tmp, cols.len(), 0..wh, &h, &mut out);
         }
     }
     Ok(RgbImage {
-        width: out_w,
-        height: out_h,
+        width: ww as u32,
+        height: wh as u32,
         data: out,
     })
 }
@@ -379,28 +521,29 @@ fn transpose<T: Copy>(src: &[T], rows: usize, cols: usize, dst: &mut [T]) {
     }
 }
 
-/// Rows per strip of a horizontal pass: a strip and its transposes stay in L1.
-const STRIP: usize = 8;
+/// The signature of a vertical pass: `(src, stride, cols, row_base, taps, dst)`.
+type VerticalPass<T, W> = fn(&[T], usize, Range<usize>, usize, &Taps<W>, &mut [T]);
 
 /// A horizontal pass over rows `rows` of `src` (`src_w` pixels of `P` values) into `dst`, run
-/// as the vertical pass `vertical` (which vectorises): a strip of rows at a time, transposed,
-/// passed, and transposed back. Each output is the same sum in the same order as the
-/// per-pixel loop of `ImagingResampleHorizontal_*` / `interpolate_aa_single_dim`.
-fn horizontal_by_strips<T: Copy + Default, W, const P: usize>(
+/// as the vertical pass `vertical` (which vectorises): `S` rows at a time (the strip and its
+/// transposes stay in L1), transposed, passed, and transposed back. Each output is the same
+/// sum in the same order as the per-pixel loop of `ImagingResampleHorizontal_*` /
+/// `interpolate_aa_single_dim`.
+fn horizontal_by_strips<T: Copy + Default, W, const P: usize, const S: usize>(
     src: &[T],
     src_w: usize,
     rows: Range<usize>,
     taps: &Taps<W>,
-    vertical: impl Fn(&[T], usize, usize, &Taps<W>, &mut [T]),
+    vertical: VerticalPass<T, W>,
     dst: &mut [T],
 ) {
     let out_w = taps.windows.len();
-    let mut cols_in = vec![T::default(); src_w * STRIP * P];
-    let mut cols_out = vec![T::default(); out_w * STRIP * P];
+    let mut cols_in = vec![T::default(); src_w * S * P];
+    let mut cols_out = vec![T::default(); out_w * S * P];
     let block = &src[rows.start * src_w * P..rows.end * src_w * P];
     for (strip, out) in block
-        .chunks(STRIP * src_w * P)
-        .zip(dst.chunks_mut(STRIP * out_w * P))
+        .chunks(S * src_w * P)
+        .zip(dst.chunks_mut(S * out_w * P))
     {
         let n = strip.len() / (src_w * P);
         let (ci, co) = (
@@ -413,26 +556,71 @@ fn horizontal_by_strips<T: Copy + Default, W, const P: usize>(
             src_w,
             ci.as_chunks_mut::<P>().0,
         );
-        vertical(ci, n, 0, taps, co);
+        vertical(ci, n * P, 0..n * P, 0, taps, co);
         transpose(co.as_chunks::<P>().0, out_w, n, out.as_chunks_mut::<P>().0);
     }
 }
 
-/// The vertical pass row by row: the same per-pixel sums in the same order, vectorised.
-fn vertical_f32(src: &[f32], width: usize, row_base: usize, taps: &Taps<f32>, dst: &mut [f32]) {
-    for ((start, k), out) in taps.iter().zip(dst.chunks_exact_mut(width)) {
-        let mut rows = src[(start - row_base) * width..].chunks_exact(width).zip(k);
-        let Some((first, &w0)) = rows.next() else {
-            out.fill(0.0);
-            continue;
-        };
-        for (o, &t) in out.iter_mut().zip(first) {
-            *o = t * w0;
+/// Floats per block of [`vertical_f32`]: its sums stay in registers across the taps.
+const F32_LANES: usize = 16;
+
+/// One block of `N` outputs of [`vertical_f32`]: `t0 * w0`, then `+= t * w` tap by tap, in
+/// float32, per lane as the unblocked loop forms it.
+#[inline(always)]
+fn vertical_block_f32<const N: usize>(
+    rows: &[f32],
+    x: usize,
+    stride: usize,
+    k: &[f32],
+    out: &mut [f32],
+) {
+    let mut acc = [0.0f32; N];
+    let Some((&w0, rest)) = k.split_first() else {
+        out.fill(0.0);
+        return;
+    };
+    for (a, &t) in acc.iter_mut().zip(&rows[x..x + N]) {
+        *a = t * w0;
+    }
+    for (j, &w) in rest.iter().enumerate() {
+        let at = (j + 1) * stride + x;
+        for (a, &t) in acc.iter_mut().zip(&rows[at..at + N]) {
+            *a += t * w;
         }
-        for (row, &w) in rows {
-            for (o, &t) in out.iter_mut().zip(row) {
-                *o += t * w;
+    }
+    out.copy_from_slice(&acc);
+}
+
+/// The vertical pass row by row, as [`vertical_u8`] lays it out: the same per-pixel sums in
+/// the same order, vectorised.
+fn vertical_f32(
+    src: &[f32],
+    stride: usize,
+    cols: Range<usize>,
+    row_base: usize,
+    taps: &Taps<f32>,
+    dst: &mut [f32],
+) {
+    let n = cols.len();
+    if n == 0 {
+        return;
+    }
+    for ((start, k), out) in taps.iter().zip(dst.chunks_exact_mut(n)) {
+        let rows = &src[(start - row_base) * stride + cols.start..];
+        if n < F32_LANES {
+            for (x, o) in out.iter_mut().enumerate() {
+                let mut taps = k.iter().enumerate().map(|(j, &w)| rows[j * stride + x] * w);
+                *o = taps
+                    .next()
+                    .map_or(0.0, |first| taps.fold(first, |a, t| a + t));
             }
+            continue;
+        }
+        let mut x = 0;
+        while x < n {
+            let x0 = x.min(n - F32_LANES);
+            vertical_block_f32::<F32_LANES>(rows, x0, stride, k, &mut out[x0..x0 + F32_LANES]);
+            x = x0 + F32_LANES;
         }
     }
 }
@@ -459,7 +647,7 @@ pub fn resize_f32_aa(
     let vtaps = (out_h != in_h).then(|| aten_aa_taps(in_h, out_h));
     let mut out = vec![0.0f32; out_len];
     let horizontal = |src: &[f32], rows, h: &Taps<f32>, dst: &mut [f32]| {
-        horizontal_by_strips::<f32, f32, 1>(src, in_w, rows, h, vertical_f32, dst);
+        horizontal_by_strips::<f32, f32, 1, 16>(src, in_w, rows, h, vertical_f32, dst);
     };
     let mut tmp = match (&htaps, &vtaps) {
         (Some(_), Some(v)) => {
@@ -474,11 +662,11 @@ pub fn resize_f32_aa(
         match (&htaps, &vtaps) {
             (None, None) => dst.copy_from_slice(src),
             (Some(h), None) => horizontal(src, 0..in_h, h, dst),
-            (None, Some(v)) => vertical_f32(src, in_w, 0, v, dst),
+            (None, Some(v)) => vertical_f32(src, in_w, 0..in_w, 0, v, dst),
             (Some(h), Some(v)) => {
                 let rows = v.span();
                 horizontal(src, rows.clone(), h, &mut tmp);
-                vertical_f32(&tmp, out_w, rows.start, v, dst);
+                vertical_f32(&tmp, out_w, 0..out_w, rows.start, v, dst);
             }
         }
     }
@@ -591,14 +779,12 @@ pub fn to_chw_normalized(
     }
     let lut: [[f32; 256]; 3] =
         std::array::from_fn(|c| std::array::from_fn(|v| (v as f32 / 255.0 - mean[c]) / std[c]));
-    let mut out = vec![0.0f32; 3 * n];
-    let (r, rest) = out.split_at_mut(n);
-    let (g, b) = rest.split_at_mut(n);
-    for (((px, r), g), b) in img.data.chunks_exact(3).zip(r).zip(g).zip(b) {
-        *r = lut[0][usize::from(px[0])];
-        *g = lut[1][usize::from(px[1])];
-        *b = lut[2][usize::from(px[2])];
-    }
+    // One plane at a time: a sequential write each, and no zeroing beforehand.
+    let (px, _) = img.data.as_chunks::<3>();
+    let mut out = Vec::with_capacity(3 * n);
+    out.extend(px.iter().map(|p| lut[0][usize::from(p[0])]));
+    out.extend(px.iter().map(|p| lut[1][usize::from(p[1])]));
+    out.extend(px.iter().map(|p| lut[2][usize::from(p[2])]));
     Ok(out)
 }
 
@@ -819,6 +1005,29 @@ mod tests {
         Ok(())
     }
 
+    #[test]
+    fn a_window_is_the_crop_of_the_whole_resize() -> TestResult {
+        // Upscale (horizontal first), a tall shrink (vertical first) and a skipped pass.
+        for (w, h, ow, oh) in [(37, 23, 90, 61), (30, 97, 24, 31), (40, 33, 40, 70)] {
+            let img = pattern(w, h);
+            for filter in [Filter::Bilinear, Filter::Bicubic] {
+                let full = resize_u8_pil(&img, ow, oh, filter)?;
+                let (xs, ys) = (3..ow - 5, 7..oh - 2);
+                let win = resize_u8_pil_window(&img, (ow, oh), filter, xs.clone(), ys.clone())?;
+                assert_eq!((win.width, win.height), (xs.len() as u32, ys.len() as u32));
+                let stride = ow as usize * 3;
+                let want: Vec<u8> = ys
+                    .flat_map(|v| {
+                        let at = v as usize * stride;
+                        full.data[at + xs.start as usize * 3..at + xs.end as usize * 3].to_vec()
+                    })
+                    .collect();
+                assert_eq!(win.data, want, "{w}x{h} -> {ow}x{oh} {filter:?}");
+            }
+        }
+        Ok(())
+    }
+
     /// The error's message, or "" when the call succeeded.
     fn fails<T>(r: Result<T, ResampleError>) -> String {
         r.err().map(|e| e.to_string()).unwrap_or_default()
@@ -837,6 +1046,8 @@ mod tests {
             (fails(resize_u8_pil(&img, 0, 5, Filter::Bilinear)), "output image has a zero size (0x5, 3 channels)"),
             (fails(resize_u8_pil(&empty, 2, 2, Filter::Bicubic)), "input image has a zero size (0x0, 3 channels)"),
             (fails(resize_u8_pil(&short, 2, 2, Filter::Bicubic)), "input image has 35 values, expected 36"),
+            (fails(resize_u8_pil_window(&img, (8, 6), Filter::Bilinear, 2..9, 0..6)), "window x 2..9, y 0..6 is empty or leaves the 8x6 output"),
+            (fails(resize_u8_pil_window(&img, (8, 6), Filter::Bilinear, 3..3, 0..6)), "window x 3..3, y 0..6 is empty or leaves the 8x6 output"),
             (fails(resize_f32_aa(&[0.0; 12], 0, 3, 4, 2, 2)), "input tensor has a zero size (4x3, 0 channels)"),
             (fails(resize_f32_aa(&[0.0; 11], 1, 3, 4, 2, 2)), "input tensor has 11 values, expected 12"),
             (fails(upsample_bilinear_f32(&[0.0; 12], 3, 4, 2, 0)), "output map has a zero size (0x2, 1 channels)"),

@@ -82,16 +82,25 @@ pub fn preprocess(
     } else {
         ((s as f64 * w as f64 / h as f64) as u32, s)
     };
-    let resized = resample::resize_u8_pil(image, nw, nh, Filter::Bicubic)?;
     let top = round_half_even((nh as f64 - s as f64) / 2.0).max(0.0) as u32;
     let left = round_half_even((nw as f64 - s as f64) / 2.0).max(0.0) as u32;
-    let mut crop = RgbImage::new(s, s);
-    for v in 0..s.min(nh) {
-        let src = (((top + v) * nw + left) * 3) as usize;
-        let dst = (v * s * 3) as usize;
-        let n = (s.min(nw) * 3) as usize;
-        crop.data[dst..dst + n].copy_from_slice(&resized.data[src..src + n]);
-    }
+    // Only the pixels the centre crop keeps are resized (each depends only on its own
+    // weights). A side shorter than the crop (unreachable: the shorter side is `size`) is
+    // left black past its end.
+    let (cw, ch) = (s.min(nw), s.min(nh));
+    let kept = (left..left + cw, top..top + ch);
+    let window = resample::resize_u8_pil_window(image, (nw, nh), Filter::Bicubic, kept.0, kept.1)?;
+    let crop = if (cw, ch) == (s, s) {
+        window
+    } else {
+        let mut crop = RgbImage::new(s, s);
+        let n = cw as usize * 3;
+        for (v, row) in window.data.chunks_exact(n).enumerate() {
+            let dst = v * s as usize * 3;
+            crop.data[dst..dst + n].copy_from_slice(row);
+        }
+        crop
+    };
     Ok(resample::to_chw_normalized(&crop, mean, std)?)
 }
 
