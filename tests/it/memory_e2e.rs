@@ -141,13 +141,15 @@ fn memory_digest(memory: &Path) -> String {
 /// box, and updates remove absent voxels and remnants, carry parts with their fronts; and again
 /// when the merge pass learnt to fuse touching same-class pieces never seen apart and nested
 /// pieces either way round, and one detection keeps large clusters up to 0.5 m off; and when
-/// association learnt the label history and a scan kept lone objects seen twice). The
+/// association learnt the label history and a scan kept lone objects seen twice; and for issue
+/// 12, when feature crops of fractional boxes began to round as PIL's crop does: the stored
+/// image features changed, both scene graphs kept every byte). The
 /// bags are named relative to the homes' folder because the store records the bag's
 /// path as given.
 #[test]
 fn memory_matches_the_digest_made_before_the_layout_move() {
-    const BUILD: &str = "memory.sqlite:3416064:a5258a14 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:14799:67b279c8";
-    const UPDATE: &str = "memory.sqlite:5468160:def0bcc6 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:15256:5e15aefe";
+    const BUILD: &str = "memory.sqlite:3416064:d0cca250 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:14799:67b279c8";
+    const UPDATE: &str = "memory.sqlite:5468160:d59023dc keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:15256:5e15aefe";
     let homes_dir = homes().0.path();
     let home = homes()
         .1
