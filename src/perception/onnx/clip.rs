@@ -8,12 +8,11 @@
 
 use super::detector::round_half_even;
 use super::models_file::ModelEntry;
-use super::runtime::{OnnxModel, take_f32};
-use super::tagger::tensor;
+use super::runtime::{OnnxModel, embed_rows};
 use crate::config::OnnxConfig;
 use crate::geometry::image::RgbImage;
 use crate::perception::resample::{self, Filter};
-use crate::perception::{ImageCrop, ImageEmbedder, PerceptionError, l2_normalize};
+use crate::perception::{ImageCrop, ImageEmbedder, PerceptionError};
 use std::sync::Mutex;
 
 pub struct ClipImageEmbedder {
@@ -130,27 +129,15 @@ impl ImageEmbedder for ClipImageEmbedder {
             };
             x.extend(preprocess(&img, self.size, self.mean, self.std)?);
         }
-        let n = crops.len();
-        let mut model = self.model.lock().map_err(|_| PerceptionError::OnnxRun {
-            path: std::path::PathBuf::from(&self.name),
-            message: "the session lock was poisoned by a panic".into(),
-        })?;
-        let input = tensor(&model, vec![n as i64, 3, s as i64, s as i64], x)?;
-        let path = model.path.clone();
-        let out = model.run(vec![(self.image_name.clone(), input.into())])?;
-        let (_, data) = take_f32(
-            &out,
-            &path,
+        let n = crops.len() as i64;
+        embed_rows(
+            &self.name,
+            &self.model,
+            &self.image_name,
+            vec![n, 3, s as i64, s as i64],
+            x,
             &self.embedding_name,
-            &[Some(n), Some(self.dim)],
-        )?;
-        Ok(data
-            .chunks_exact(self.dim)
-            .map(|f| {
-                let mut f = f.to_vec();
-                l2_normalize(&mut f);
-                f
-            })
-            .collect())
+            self.dim,
+        )
     }
 }

@@ -9,11 +9,9 @@
 //! in plain text such as class names. Features are L2-normalised (`encode_text(normalize=True)`).
 
 use super::models_file::ModelEntry;
-use super::runtime::{OnnxModel, take_f32};
-use super::tagger::tensor;
+use super::runtime::{OnnxModel, embed_rows};
 use crate::config::OnnxConfig;
-use crate::perception::{PerceptionError, TextEmbedder, TokenizerFault, l2_normalize};
-use std::path::PathBuf;
+use crate::perception::{PerceptionError, TextEmbedder, TokenizerFault};
 use std::sync::Mutex;
 use tokenizers::Tokenizer;
 
@@ -167,24 +165,15 @@ impl TextEmbedder for ClipTextEmbedder {
             for (i, t) in batch.iter().enumerate() {
                 ids.extend(self.tokenize(b * self.batch_size + i, t)?);
             }
-            let mut model = self.model.lock().map_err(|_| PerceptionError::OnnxRun {
-                path: PathBuf::from(&self.name),
-                message: "the session lock was poisoned by a panic".into(),
-            })?;
-            let input = tensor(&model, vec![n as i64, self.context_length as i64], ids)?;
-            let path = model.path.clone();
-            let out = model.run(vec![(self.text_name.clone(), input.into())])?;
-            let (_, data) = take_f32(
-                &out,
-                &path,
+            features.extend(embed_rows(
+                &self.name,
+                &self.model,
+                &self.text_name,
+                vec![n as i64, self.context_length as i64],
+                ids,
                 &self.embedding_name,
-                &[Some(n), Some(self.dim)],
-            )?;
-            features.extend(data.chunks_exact(self.dim).map(|f| {
-                let mut f = f.to_vec();
-                l2_normalize(&mut f);
-                f
-            }));
+                self.dim,
+            )?);
         }
         Ok(features)
     }

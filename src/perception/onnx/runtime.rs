@@ -193,6 +193,40 @@ impl OnnxModel {
     }
 }
 
+/// One run of an embedding tower shared behind a lock (CLIP's image and text towers): `data` of
+/// `shape` fed to `input`, the `[n, dim]` output `output` read back as `n` unit vectors.
+/// `name` is the embedder's, for the one error that cannot read the model's path.
+pub fn embed_rows<T>(
+    name: &str,
+    model: &Mutex<OnnxModel>,
+    input: &str,
+    shape: Vec<i64>,
+    data: Vec<T>,
+    output: &str,
+    dim: usize,
+) -> Result<Vec<Vec<f32>>, PerceptionError>
+where
+    T: ort::value::PrimitiveTensorElementType + std::fmt::Debug + Clone + 'static,
+{
+    let n = shape.first().map_or(0, |&d| d.max(0) as usize);
+    let mut model = model.lock().map_err(|_| PerceptionError::OnnxRun {
+        path: PathBuf::from(name),
+        message: "the session lock was poisoned by a panic".into(),
+    })?;
+    let value = super::tagger::tensor(&model, shape, data)?;
+    let path = model.path.clone();
+    let out = model.run(vec![(input.to_string(), value.into())])?;
+    let (_, rows) = take_f32(&out, &path, output, &[Some(n), Some(dim)])?;
+    Ok(rows
+        .chunks_exact(dim)
+        .map(|f| {
+            let mut f = f.to_vec();
+            crate::perception::l2_normalize(&mut f);
+            f
+        })
+        .collect())
+}
+
 /// The f32 tensor `name` of a run's outputs, with its shape checked against `rank` (and `dims`
 /// where not `None`), copied out so the session can run again.
 pub fn take_f32(
