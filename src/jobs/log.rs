@@ -35,14 +35,6 @@ pub struct MemoryLog {
     pub versions: Vec<LogEntry>,
 }
 
-fn kind_name(kind: VersionKind) -> &'static str {
-    match kind {
-        VersionKind::Build => "build",
-        VersionKind::Update => "update",
-        VersionKind::Rollback => "rollback",
-    }
-}
-
 impl LogEntry {
     /// Reads what the version's summary recorded; older summaries lack some fields.
     fn new(v: &VersionInfo, store: &Store) -> Result<Self, StoreError> {
@@ -86,7 +78,7 @@ impl LogEntry {
         Ok(Self {
             version: v.version,
             parent: v.parent,
-            kind: kind_name(v.kind),
+            kind: v.kind.as_str(),
             bag: v.source.clone(),
             stamp_ns: v.stamp_ns,
             frames,

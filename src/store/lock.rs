@@ -25,47 +25,14 @@ impl WriterLock {
     /// Locks `dir` for writing, waiting while another writer holds it. `on_wait` runs once,
     /// before waiting, so the caller can say why nothing happens. The folder must exist.
     pub fn acquire(dir: &Path, on_wait: impl FnOnce()) -> Result<Self, StoreError> {
-        let file = match File::open(dir) {
-            Ok(f) => f,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                return Err(StoreError::NoFolder {
-                    path: dir.to_path_buf(),
-                });
-            }
-            Err(source) => {
-                return Err(StoreError::Lock {
-                    path: dir.to_path_buf(),
-                    source,
-                });
-            }
-        };
-        if !file
-            .metadata()
-            .map_err(|source| StoreError::Lock {
-                path: dir.to_path_buf(),
-                source,
-            })?
-            .is_dir()
-        {
-            return Err(StoreError::NoFolder {
-                path: dir.to_path_buf(),
-            });
-        }
+        let file = open_dir(dir)?;
         match file.try_lock() {
             Ok(()) => {}
             Err(TryLockError::WouldBlock) => {
                 on_wait();
-                file.lock().map_err(|source| StoreError::Lock {
-                    path: dir.to_path_buf(),
-                    source,
-                })?;
+                file.lock().map_err(|source| lock_error(dir, source))?;
             }
-            Err(TryLockError::Error(source)) => {
-                return Err(StoreError::Lock {
-                    path: dir.to_path_buf(),
-                    source,
-                });
-            }
+            Err(TryLockError::Error(source)) => return Err(lock_error(dir, source)),
         }
         Ok(Self {
             _dir: file,
@@ -75,35 +42,44 @@ impl WriterLock {
 
     /// Locks `dir` only if no other writer holds it: `Ok(None)` when one does.
     pub fn try_acquire(dir: &Path) -> Result<Option<Self>, StoreError> {
-        let mut busy = false;
-        let file = File::open(dir).map_err(|source| match source.kind() {
-            std::io::ErrorKind::NotFound => StoreError::NoFolder {
-                path: dir.to_path_buf(),
-            },
-            _ => StoreError::Lock {
-                path: dir.to_path_buf(),
-                source,
-            },
-        })?;
+        let file = open_dir(dir)?;
         match file.try_lock() {
-            Ok(()) => {}
-            Err(TryLockError::WouldBlock) => busy = true,
-            Err(TryLockError::Error(source)) => {
-                return Err(StoreError::Lock {
-                    path: dir.to_path_buf(),
-                    source,
-                });
-            }
+            Ok(()) => Ok(Some(Self {
+                _dir: file,
+                path: dir.to_path_buf(),
+            })),
+            Err(TryLockError::WouldBlock) => Ok(None),
+            Err(TryLockError::Error(source)) => Err(lock_error(dir, source)),
         }
-        Ok((!busy).then(|| Self {
-            _dir: file,
-            path: dir.to_path_buf(),
-        }))
     }
 
     /// The locked folder.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+}
+
+/// Opens the folder itself (the lock is on it, so there is no lock file to leave behind); a
+/// missing path or a plain file is not a memory folder.
+fn open_dir(dir: &Path) -> Result<File, StoreError> {
+    let no_folder = || StoreError::NoFolder {
+        path: dir.to_path_buf(),
+    };
+    let file = match File::open(dir) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(no_folder()),
+        Err(source) => return Err(lock_error(dir, source)),
+    };
+    if !file.metadata().map_err(|e| lock_error(dir, e))?.is_dir() {
+        return Err(no_folder());
+    }
+    Ok(file)
+}
+
+fn lock_error(dir: &Path, source: std::io::Error) -> StoreError {
+    StoreError::Lock {
+        path: dir.to_path_buf(),
+        source,
     }
 }
 
@@ -134,6 +110,10 @@ mod tests {
         std::fs::write(&file, b"x").expect("write");
         assert!(matches!(
             WriterLock::acquire(&file, || {}),
+            Err(StoreError::NoFolder { .. })
+        ));
+        assert!(matches!(
+            WriterLock::try_acquire(&file),
             Err(StoreError::NoFolder { .. })
         ));
     }

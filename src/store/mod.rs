@@ -125,7 +125,8 @@ pub enum VersionKind {
 }
 
 impl VersionKind {
-    fn as_str(self) -> &'static str {
+    /// The name stored in the history and printed by `map log`.
+    pub fn as_str(self) -> &'static str {
         match self {
             VersionKind::Build => "build",
             VersionKind::Update => "update",

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Seeds for the fuzz targets: the rosbag2 sample bags, bags dovsg writes in the tests, and
-# CDR payloads cut out of them. Usage: tests/fuzz/make_corpus.sh OUT_DIR
+# CDR payloads cut out of them; the default and fixture configs; a small real store (needs
+# `cargo +nightly fuzz build --fuzz-dir tests/fuzz -s none` first, for the memory_store binary, which writes the store seed).
+# Usage: tests/fuzz/make_corpus.sh OUT_DIR
 set -euo pipefail
 out=${1:?usage: make_corpus.sh OUT_DIR}
 here=$(cd "$(dirname "$0")" && pwd)
@@ -24,3 +26,9 @@ for f in sorted(os.listdir(os.path.join(out, "bag_reader"))):
             if n > 40:
                 break
 PY
+mkdir -p "$out/config_toml" "$out/memory_store"
+cp "$here"/../../config/default.toml "$out/config_toml/default.toml"
+cp "$here"/../config/*.toml "$out/config_toml/"
+# A real two-version store, written by the crate's own store code.
+DOVSG_FUZZ_WRITE_STORE_SEED="$out/memory_store/two-versions.sqlite" \
+  "$here/target/x86_64-unknown-linux-gnu/release/memory_store"
