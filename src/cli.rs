@@ -136,6 +136,13 @@ pub enum Command {
     Map(MapCommand),
     /// Print the scene graph of a memory (a version, or the difference between two).
     Graph(GraphArgs),
+    /// Pictures of a memory version: map.png (top-down, objects outlined and labelled, the
+    /// navigation grid behind, changes since --diff drawn), graph.svg and graph.png (the scene
+    /// graph as a tree) and report.html holding both with the version summary.
+    Report(ReportArgs),
+    /// A memory version as an MCAP that Foxglove opens: /dovsg/scene (foxglove.SceneUpdate,
+    /// JSON: a box and a label per object, relation lines) and /dovsg/voxels (PointCloud2).
+    Export(ExportArgs),
     /// Synthesise homes, build and update their memory, and score it against ground truth.
     Eval(EvalArgs),
     /// The main job on a built-in synthetic home: scan, build, three change levels, scores.
@@ -422,6 +429,44 @@ pub struct GraphArgs {
     #[arg(long)]
     pub diff: Option<u32>,
     /// Print JSON (the scene-graph document of DESIGN §4, or the diff).
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ReportArgs {
+    /// The memory folder.
+    #[arg(long)]
+    pub memory: PathBuf,
+    /// Folder to write map.png, graph.svg, graph.png and report.html into (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The version to draw (default: the current one).
+    #[arg(long)]
+    pub version: Option<u32>,
+    /// Draw what changed from this version to --version (or the current one).
+    #[arg(long)]
+    pub diff: Option<u32>,
+    /// Voxel colours: each object in its palette colour (with a legend), or the voxels' own.
+    #[arg(long, value_enum, default_value_t = dovsg::report::ColourBy::Object)]
+    pub colour: dovsg::report::ColourBy,
+    /// Print JSON (what was written).
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    /// The memory folder.
+    #[arg(long)]
+    pub memory: PathBuf,
+    /// The MCAP file to write.
+    #[arg(long)]
+    pub foxglove: PathBuf,
+    /// The version to export (default: the current one).
+    #[arg(long)]
+    pub version: Option<u32>,
+    /// Print JSON (what was written).
     #[arg(long)]
     pub json: bool,
 }

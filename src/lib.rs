@@ -4,8 +4,8 @@
 //! Modules mirror the pipeline of `DESIGN.md`: pure algorithm cores (`geometry`, `memory`,
 //! `navigation`, `manipulation`, `planning::grounding`)
 //! and adapters at the edge (`bag`, `ros`, `robot` (hardware behind traits), `perception` backends, `store`, `sim`). Frames
-//! enter through `input`; `jobs` holds the work of each CLI command and `eval` the evaluation
-//! harness. The binary (`main.rs`) only parses the command line and calls into `jobs`.
+//! enter through `input`; `jobs` holds the work of each CLI command, `eval` the evaluation
+//! harness and `report` the pictures of a memory for people. The binary (`main.rs`) only parses the command line and calls into `jobs`.
 
 pub mod bag;
 pub mod bench;
@@ -21,6 +21,7 @@ pub mod navigation;
 pub mod perception;
 pub mod planning;
 pub mod reloc;
+pub mod report;
 pub mod robot;
 pub mod ros;
 pub mod sim;

@@ -186,6 +186,29 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let context = format!("memory {}", args.memory.display());
             emit(jobs::graph::graph(&opts), args.json, &context)
         }
+        Command::Report(args) => {
+            let opts = jobs::report::ReportOptions {
+                memory: args.memory.clone(),
+                out: args.out.clone(),
+                version: args.version,
+                diff_from: args.diff,
+                colour: args.colour,
+                moved: config()?.update.moved_rule(),
+                notes: Vec::new(),
+                quiet: false,
+            };
+            let context = format!("memory {}", args.memory.display());
+            emit(jobs::report::report(&config()?, &opts), args.json, &context)
+        }
+        Command::Export(args) => {
+            let opts = jobs::export::ExportOptions {
+                memory: args.memory.clone(),
+                foxglove: args.foxglove.clone(),
+                version: args.version,
+            };
+            let context = format!("memory {}", args.memory.display());
+            emit(jobs::export::export(&opts), args.json, &context)
+        }
         Command::Eval(args) if args.grasp => {
             let opts = dovsg::eval::grasp::GraspEvalOptions {
                 seeds: args.seeds.0.clone(),

@@ -1,7 +1,9 @@
 //! `dovsg demo`: the whole long-term loop on a built-in synthetic home. It synthesises the
 //! home, builds the memory from the scan, applies the paper's three change levels one after
 //! another, and prints for each step the scene-graph diff and the scores against the truth.
-//! Every step's `scene_graph.json` is written into the output folder.
+//! Every step's `scene_graph.json` is written into the output folder, and its pictures
+//! (`dovsg report`: map, graph, page) into a folder named like it (`03-shift/report.html`),
+//! drawn against the step before.
 
 use super::JobError;
 use crate::config::Config;
@@ -54,11 +56,36 @@ pub fn run_demo(config: &Config, opts: &DemoOptions) -> Result<SeedResult, JobEr
     let result = evaluate_seed(&config, &eval, opts.seed, &mut |step: &Step<'_>| {
         bar.inc(1);
         let path = out.join(format!("{index:02}-{}-scene_graph.json", step.name));
+        let pictures = out.join(format!("{index:02}-{}", step.name));
         index += 1;
         std::fs::write(&path, step.doc.to_json_pretty()).map_err(super::write_error(&path))?;
         let (map, _) = Store::open(step.memory)?.load(None)?;
         let o = &step.scores.objects;
         let g = &step.scores.graph;
+        let mut notes = vec![format!(
+            "objects: recall {:.3}, precision {:.3}, duplicates {}; graph: edges P {:.3} R {:.3}, exact (SGA) {}",
+            o.recall, o.precision, o.duplicates, g.edge_precision, g.edge_recall, g.sga
+        )];
+        if let Some(c) = step.changes {
+            notes.push(format!(
+                "changes right (SCDA): {:.0} %, invented objects {}",
+                100.0 * c.scda,
+                c.invented.len()
+            ));
+        }
+        let report = super::report::report(
+            &config,
+            &super::report::ReportOptions {
+                memory: step.memory.to_path_buf(),
+                out: pictures.clone(),
+                version: Some(step.doc.version),
+                diff_from: previous.as_ref().map(|(before, _)| before.version),
+                colour: crate::report::ColourBy::Object,
+                moved: rule,
+                notes,
+                quiet: true,
+            },
+        )?;
         bar.suspend(|| {
             println!("\n== {} (memory version {})", step.name, step.doc.version);
             match &previous {
@@ -90,6 +117,9 @@ pub fn run_demo(config: &Config, opts: &DemoOptions) -> Result<SeedResult, JobEr
                 }
             }
             println!("wrote {}", path.display());
+            if let Some(page) = report.files.last() {
+                println!("wrote {}", page.display());
+            }
         });
         previous = Some((step.doc.clone(), map));
         Ok(())

@@ -7,6 +7,7 @@ pub mod bag;
 pub mod bench;
 pub mod build;
 pub mod demo;
+pub mod export;
 pub mod graph;
 pub mod grasp;
 pub mod locate;
@@ -16,6 +17,7 @@ pub mod models;
 pub mod navigate;
 pub mod perceive;
 pub mod plan;
+pub mod report;
 pub mod rollback;
 pub mod sim_robot;
 pub mod synth;
@@ -96,6 +98,8 @@ pub enum JobError {
     Grounding(#[from] crate::planning::grounding::GroundingError),
     #[error(transparent)]
     Perceive(#[from] perceive::PerceiveError),
+    #[error(transparent)]
+    Report(crate::report::ReportError),
     #[error(
         "nothing in the memory matches `{phrase}`: {}; best candidates: {}",
         locate::not_found_text(*reason),
@@ -180,6 +184,7 @@ impl JobError {
             }
             JobError::NotFound { .. } => false,
             JobError::Perceive(e) => e.is_bad_input(),
+            JobError::Report(_) => false,
         }
     }
 }

@@ -1,4 +1,4 @@
-//! `sensor_msgs`: camera images, their calibration, and joint states.
+//! `sensor_msgs`: camera images, their calibration, joint states and point clouds.
 
 use super::ros_message;
 use super::std_msgs::Header;
@@ -138,4 +138,84 @@ ros_message!(
      float64[] velocity\n\
      float64[] effort\n",
     [Header]
+);
+
+/// One field of a point's bytes (`sensor_msgs/msg/PointField`).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PointField {
+    pub name: String,
+    pub offset: u32,
+    pub datatype: u8,
+    pub count: u32,
+}
+
+impl PointField {
+    pub const INT8: u8 = 1;
+    pub const UINT8: u8 = 2;
+    pub const INT16: u8 = 3;
+    pub const UINT16: u8 = 4;
+    pub const INT32: u8 = 5;
+    pub const UINT32: u8 = 6;
+    pub const FLOAT32: u8 = 7;
+    pub const FLOAT64: u8 = 8;
+}
+
+ros_message!(
+    PointField,
+    "sensor_msgs/msg/PointField",
+    "# This message holds the description of one point entry in the\n\
+     # PointCloud2 message format.\n\
+     uint8 INT8    = 1\n\
+     uint8 UINT8   = 2\n\
+     uint8 INT16   = 3\n\
+     uint8 UINT16  = 4\n\
+     uint8 INT32   = 5\n\
+     uint8 UINT32  = 6\n\
+     uint8 FLOAT32 = 7\n\
+     uint8 FLOAT64 = 8\n\n\
+     # Common PointField names are x, y, z, intensity, rgb, rgba\n\
+     string name      # Name of field\n\
+     uint32 offset    # Offset from start of point struct\n\
+     uint8  datatype  # Datatype enumeration, see above\n\
+     uint32 count     # How many elements in the field\n",
+    []
+);
+
+/// Points as a binary blob laid out by `fields` (`sensor_msgs/msg/PointCloud2`): the memory's
+/// voxels for RViz and Foxglove.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PointCloud2 {
+    pub header: Header,
+    pub height: u32,
+    pub width: u32,
+    pub fields: Vec<PointField>,
+    pub is_bigendian: bool,
+    pub point_step: u32,
+    pub row_step: u32,
+    #[serde(with = "serde_bytes")]
+    pub data: Vec<u8>,
+    pub is_dense: bool,
+}
+
+ros_message!(
+    PointCloud2,
+    "sensor_msgs/msg/PointCloud2",
+    "# This message holds a collection of N-dimensional points, which may\n\
+     # contain additional information such as normals, intensity, etc. The\n\
+     # point data is stored as a binary blob, its layout described by the\n\
+     # contents of the \"fields\" array.\n\n\
+     # Time of sensor data acquisition, and the coordinate frame ID (for 3d points).\n\
+     std_msgs/Header header\n\n\
+     # 2D structure of the point cloud. If the cloud is unordered, height is\n\
+     # 1 and width is the length of the point cloud.\n\
+     uint32 height\n\
+     uint32 width\n\n\
+     # Describes the channels and their layout in the binary data blob.\n\
+     PointField[] fields\n\n\
+     bool    is_bigendian # Is this data bigendian?\n\
+     uint32  point_step   # Length of a point in bytes\n\
+     uint32  row_step     # Length of a row in bytes\n\
+     uint8[] data         # Actual point data, size is (row_step*height)\n\n\
+     bool is_dense        # True if there are no invalid points\n",
+    [Header, PointField]
 );

@@ -32,6 +32,7 @@ mod planning_config;
 mod planning_llm;
 mod planning_rules;
 mod reloc_matcher;
+mod report;
 mod ros_dds;
 mod seven_scenes;
 mod sim_change;
