@@ -161,8 +161,16 @@ impl IkConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CollisionConfig {
-    /// Every capsule is grown by this much, metres (map noise and capsule-fit error).
+    /// Every capsule of the arm is grown by this much, metres (map noise and capsule-fit
+    /// error).
     pub padding_m: f64,
+    /// The capsules of the gripper's moving links (knuckles and fingers) are grown by this
+    /// much instead, metres. The fingertips work next to surfaces by design: a flat object on
+    /// a table is only reached with the pads within its height of the table top, and a voxel
+    /// already bounds the surface it holds (it lies within the voxel), so the fingers need no
+    /// margin beyond it in a noise-free map; with 1 cm voxels and a 1 cm phone, 5 mm leaves
+    /// the pads above the phone in half the cases.
+    pub finger_padding_m: f64,
     /// The smallest obstacle a joint path check may not skip, metres (issue 16: 5 cm); the
     /// path step bounds every link point's travel to half of it.
     pub min_obstacle_m: f64,
@@ -172,6 +180,7 @@ impl Default for CollisionConfig {
     fn default() -> Self {
         Self {
             padding_m: 0.005,
+            finger_padding_m: 0.0,
             min_obstacle_m: 0.05,
         }
     }
@@ -180,6 +189,12 @@ impl Default for CollisionConfig {
 impl CollisionConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         in_range("manipulation.collision.padding_m", self.padding_m, 0.0, 0.2)?;
+        in_range(
+            "manipulation.collision.finger_padding_m",
+            self.finger_padding_m,
+            0.0,
+            0.2,
+        )?;
         in_range(
             "manipulation.collision.min_obstacle_m",
             self.min_obstacle_m,
@@ -216,6 +231,17 @@ pub struct GraspConfig {
     /// about the vertical (the finger swap covers the other half), besides DovSG's heuristic
     /// (which only tries the box's two axes: an object lying at 30 deg needs the others).
     pub top_down_yaws: usize,
+    /// Each top-down candidate is also tried leaning about its closing axis by up to
+    /// `top_max_tilt_rad`, in this many steps each way (0: vertical only): from the navigation
+    /// goal an object deep on a table can be beyond a vertical hand's reach. 0 by default:
+    /// not yet measured by `eval --grasp`.
+    pub top_tilt_steps: usize,
+    /// The largest lean of a top-down candidate from the vertical, radians.
+    pub top_max_tilt_rad: f64,
+    /// When the arm at a candidate's IK solution touches the map, IK is solved again from
+    /// this many seeded random postures (a pose reached in another posture may be free). 0 by
+    /// default: not yet measured by `eval --grasp`.
+    pub ik_posture_retries: usize,
     /// The open gripper keeps at least this distance, metres, between its bare capsules and the
     /// object's own voxel centres: the true surface lies within half a voxel of them (about
     /// v/4 on average), so the fingers straddle it without brushing it.
@@ -247,6 +273,9 @@ impl Default for GraspConfig {
             antipodal_approaches: 5,
             seed: 0,
             top_down_yaws: 8,
+            top_tilt_steps: 0,
+            top_max_tilt_rad: 60f64.to_radians(),
+            ik_posture_retries: 0,
             object_clearance_m: 0.003,
             backoff_step_m: 0.005,
             backoff_steps: 6,
@@ -303,6 +332,24 @@ impl GraspConfig {
             self.top_down_yaws,
             0.0,
             360.0,
+        )?;
+        in_range(
+            "manipulation.grasp.top_tilt_steps",
+            self.top_tilt_steps,
+            0.0,
+            32.0,
+        )?;
+        in_range(
+            "manipulation.grasp.top_max_tilt_rad",
+            self.top_max_tilt_rad,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+        )?;
+        in_range(
+            "manipulation.grasp.ik_posture_retries",
+            self.ik_posture_retries,
+            0.0,
+            1_000.0,
         )?;
         in_range(
             "manipulation.grasp.object_clearance_m",

@@ -85,6 +85,16 @@ pub struct ObjectGraspResult {
     pub filters: Option<GraspFilters>,
     /// Why no grasp was found, by the filter that removed most of the tried candidates.
     pub no_grasp_reason: Option<&'static str>,
+    /// The link that touched something (open or closing contact), for failures.
+    pub touching_link: Option<String>,
+    /// Whether what the gripper touched is the target's support (its parent in the truth).
+    pub touched_support: Option<bool>,
+    /// The narrowest horizontal width of the target's largest part in the true geometry,
+    /// metres.
+    pub min_width_m: Option<Real>,
+    /// `min_width_m` is within the gripper's opening: a grasp of the whole object exists in
+    /// principle. Objects wider in every horizontal direction are counted as too large.
+    pub fits_opening: bool,
 }
 
 /// One home.
@@ -116,6 +126,17 @@ pub struct GraspEvalReport {
     pub closes_share: Real,
     /// closes / with_grasp.
     pub closes_given_grasp: Real,
+    /// Mapped objects wider than the opening in every horizontal direction (true geometry).
+    pub too_large: usize,
+    /// Mapped objects that fit the opening, and of these: with a grasp, closing.
+    pub fitting: usize,
+    pub fitting_with_grasp: usize,
+    pub fitting_closes: usize,
+    /// fitting_with_grasp / fitting, fitting_closes / fitting.
+    pub fitting_grasp_share: Real,
+    pub fitting_closes_share: Real,
+    /// Mapped objects by failure category (see [`category`]), sorted by name.
+    pub failures: Vec<(String, usize)>,
 }
 
 /// The true geometry: every part of every object as a parry shape in `map`.
@@ -163,6 +184,42 @@ impl TrueWorld {
                     Err(_) => true,
                 }
             })
+    }
+
+    /// The narrowest horizontal width of object `id`'s largest part (by volume: a banana's
+    /// half, a mug's body, not its handle or an apple's stem), metres: the least, over closing
+    /// directions in the horizontal plane (every degree of half a turn), of its extent along
+    /// that direction (support function of the true part). A parallel gripper above a support
+    /// closes roughly horizontally, so a body wider than the opening in every such direction
+    /// cannot be grasped. `None` when the part has no support function.
+    fn min_horizontal_width(&self, id: u32) -> Option<Real> {
+        let parts: Vec<&(u32, Iso3, SharedShape)> = self
+            .parts
+            .iter()
+            .filter(|(i, _, _)| *i == id)
+            .max_by(|a, b| {
+                a.2.mass_properties(1.0)
+                    .mass()
+                    .total_cmp(&b.2.mass_properties(1.0).mass())
+            })
+            .into_iter()
+            .collect();
+        if parts.is_empty() {
+            return None;
+        }
+        let mut best = Real::INFINITY;
+        for deg in 0..180 {
+            let a = (deg as Real).to_radians();
+            let d = nalgebra::Vector3::new(a.cos(), a.sin(), 0.0);
+            let (mut hi, mut lo) = (Real::NEG_INFINITY, Real::INFINITY);
+            for (_, iso, shape) in &parts {
+                let sm = shape.as_support_map()?;
+                hi = hi.max(sm.support_point(iso, &d).coords.dot(&d));
+                lo = lo.min(sm.support_point(iso, &-d).coords.dot(&d));
+            }
+            best = best.min(hi - lo);
+        }
+        Some(best)
     }
 
     /// The parts within `radius` of `centre` (their bounding spheres), as a smaller world.
@@ -220,7 +277,7 @@ fn simulate_close(
     grasp: &Grasp,
     map_from_base: &Iso3d,
     target: u32,
-) -> (Outcome, Option<u32>) {
+) -> (Outcome, Option<u32>, Option<usize>) {
     let fingers = [
         arm.link_index("left_finger"),
         arm.link_index("right_finger"),
@@ -228,14 +285,14 @@ fn simulate_close(
     let is_finger = |link: usize| fingers.contains(&Some(link));
     let (g_open, g_closed) = arm.gripper_limits();
     let open = capsules_in_map(arm, &grasp.joints, g_open, map_from_base);
-    for (_, pose, cap) in &open {
+    for (l, pose, cap) in &open {
         // Open, nothing else may be touched, and the object only within the surface tolerance
         // (the fingers straddle it).
         if let Some(id) = world.touches_other(pose, cap, target) {
-            return (Outcome::OpenContact, Some(id));
+            return (Outcome::OpenContact, Some(id), Some(*l));
         }
         if world.penetrates(pose, cap, target, SURFACE_TOLERANCE_M) {
-            return (Outcome::OpenContact, Some(target));
+            return (Outcome::OpenContact, Some(target), Some(*l));
         }
     }
     // Only the gripper's links move while it closes; they stay near the tool point.
@@ -258,7 +315,7 @@ fn simulate_close(
             if moving[*l]
                 && let Some(id) = near.touches_other(pose, cap, target)
             {
-                return (Outcome::ClosedContact, Some(id));
+                return (Outcome::ClosedContact, Some(id), Some(*l));
             }
         }
         let d: Vec<Real> = caps
@@ -270,16 +327,16 @@ fn simulate_close(
             continue;
         }
         if d.len() != 2 || d.iter().any(|&x| x > OTHER_FINGER_TOLERANCE_M) {
-            return (Outcome::OneFinger, None);
+            return (Outcome::OneFinger, None, None);
         }
-        for (_, pose, cap) in &caps {
+        for (l, pose, cap) in &caps {
             if let Some(id) = world.touches_other(pose, cap, target) {
-                return (Outcome::ClosedContact, Some(id));
+                return (Outcome::ClosedContact, Some(id), Some(*l));
             }
         }
-        return (Outcome::Closes, None);
+        return (Outcome::Closes, None, None);
     }
-    (Outcome::ClosesOnNothing, None)
+    (Outcome::ClosesOnNothing, None, None)
 }
 
 /// The filter that removed most candidates of a failed plan.
@@ -299,6 +356,29 @@ fn no_grasp_reason(f: &GraspFilters) -> &'static str {
         .map_or("none", |(_, r)| *r)
 }
 
+/// The failure category of one object, for the report's breakdown: `closes`, `no_base`,
+/// `too_large` (no grasp, and the true object is wider than the opening in every horizontal
+/// direction), `no_grasp:<filter>`, `open_contact:<support|target|other>`,
+/// `closed_contact:<support|other>`, `one_finger`, `closes_on_nothing`.
+pub fn category(o: &ObjectGraspResult) -> String {
+    let touched = || match (o.touched_support, o.touched == Some(o.true_id)) {
+        (_, true) => "target",
+        (Some(true), _) => "support",
+        _ => "other",
+    };
+    match o.outcome {
+        Outcome::NotMapped => "not_mapped".to_string(),
+        Outcome::NoBase => "no_base".to_string(),
+        Outcome::NoGrasp if !o.fits_opening => "too_large".to_string(),
+        Outcome::NoGrasp => format!("no_grasp:{}", o.no_grasp_reason.unwrap_or("none")),
+        Outcome::Closes => "closes".to_string(),
+        Outcome::OpenContact => format!("open_contact:{}", touched()),
+        Outcome::ClosedContact => format!("closed_contact:{}", touched()),
+        Outcome::OneFinger => "one_finger".to_string(),
+        Outcome::ClosesOnNothing => "closes_on_nothing".to_string(),
+    }
+}
+
 fn kind_name(k: GraspKind) -> &'static str {
     match k {
         GraspKind::TopDown => "top_down",
@@ -316,10 +396,10 @@ pub fn evaluate_grasp_seed(
     seed: u64,
 ) -> Result<SeedGraspResult, JobError> {
     let dir = opts.work.join(format!("grasp-seed-{seed}"));
+    let memory = dir.join("memory");
     if dir.exists() {
         std::fs::remove_dir_all(&dir).map_err(crate::jobs::write_error(&dir))?;
     }
-    let memory = dir.join("memory");
     synth(
         config,
         &SynthOptions {
@@ -375,7 +455,14 @@ pub fn evaluate_grasp_seed(
             touched: None,
             filters: None,
             no_grasp_reason: None,
+            touching_link: None,
+            touched_support: None,
+            min_width_m: world.min_horizontal_width(o.id),
+            fits_opening: false,
         };
+        r.fits_opening = r
+            .min_width_m
+            .is_some_and(|w| f64::from(w) <= config.manipulation.grasp.max_opening_m);
         let Some(map_id) = r.map_id else {
             objects.push(r);
             continue;
@@ -396,9 +483,11 @@ pub fn evaluate_grasp_seed(
             objects.push(r);
             continue;
         };
-        let (outcome, touched) = simulate_close(&arm, &world, &g, &map_from_base, o.id);
+        let (outcome, touched, link) = simulate_close(&arm, &world, &g, &map_from_base, o.id);
         r.outcome = outcome;
         r.touched = touched;
+        r.touching_link = link.map(|l| arm.link_name(l).to_string());
+        r.touched_support = touched.map(|t| o.parent == Some(t));
         r.kind = Some(kind_name(g.candidate.kind));
         r.cost = Some(g.cost);
         tracing::info!(seed, id = o.id, class = %o.class, ?outcome, "grasp checked");
@@ -423,6 +512,27 @@ pub fn evaluate_grasps(
     let with_grasp =
         count(&|o| !matches!(o, Outcome::NotMapped | Outcome::NoBase | Outcome::NoGrasp));
     let closes = count(&|o| o == Outcome::Closes);
+    let mapped_objects: Vec<&ObjectGraspResult> = all
+        .iter()
+        .copied()
+        .filter(|o| o.outcome != Outcome::NotMapped)
+        .collect();
+    let fit: Vec<&ObjectGraspResult> = mapped_objects
+        .iter()
+        .copied()
+        .filter(|o| o.fits_opening)
+        .collect();
+    let fitting_with_grasp = fit
+        .iter()
+        .filter(|o| !matches!(o.outcome, Outcome::NoBase | Outcome::NoGrasp))
+        .count();
+    let fitting_closes = fit.iter().filter(|o| o.outcome == Outcome::Closes).count();
+    let mut failures: std::collections::BTreeMap<String, usize> = Default::default();
+    for o in &mapped_objects {
+        if o.outcome != Outcome::Closes {
+            *failures.entry(category(o)).or_default() += 1;
+        }
+    }
     let report = GraspEvalReport {
         noise: if opts.noise == NoiseSelection::none() {
             "none".to_string()
@@ -438,6 +548,13 @@ pub fn evaluate_grasps(
         grasp_share: ratio(with_grasp, mapped),
         closes_share: ratio(closes, mapped),
         closes_given_grasp: ratio(closes, with_grasp),
+        too_large: mapped_objects.len() - fit.len(),
+        fitting: fit.len(),
+        fitting_with_grasp,
+        fitting_closes,
+        fitting_grasp_share: ratio(fitting_with_grasp, fit.len()),
+        fitting_closes_share: ratio(fitting_closes, fit.len()),
+        failures: failures.into_iter().collect(),
         seeds,
     };
     if let Some(path) = &opts.json_out {
@@ -483,19 +600,34 @@ impl Report for GraspEvalReport {
             100.0 * self.closes_share,
             100.0 * self.closes_given_grasp
         );
+        out += &format!(
+            "too large (largest part wider than the opening in every horizontal direction) {}; of the {} that fit: with a collision-free grasp {} ({:.1} %), closing on the object {} ({:.1} %)\n",
+            self.too_large,
+            self.fitting,
+            self.fitting_with_grasp,
+            100.0 * self.fitting_grasp_share,
+            self.fitting_closes,
+            100.0 * self.fitting_closes_share
+        );
+        out += "failures by category (mapped objects):\n";
+        for (c, n) in &self.failures {
+            out += &format!("  {c}: {n}\n");
+        }
         for s in &self.seeds {
             for o in &s.objects {
                 if !matches!(o.outcome, Outcome::Closes | Outcome::NotMapped) {
                     out += &format!(
-                        "  seed {} #{} {}: {:?}{}\n",
+                        "  seed {} #{} {} ({} wide): {}{}\n",
                         s.seed,
                         o.true_id,
                         o.class,
-                        o.outcome,
-                        o.touched
-                            .map(|t| format!(" (touches #{t})"))
-                            .or_else(|| o.no_grasp_reason.map(|r| format!(" ({r})")))
-                            .unwrap_or_default()
+                        o.min_width_m
+                            .map_or_else(|| "?".to_string(), |w| format!("{w:.3} m")),
+                        category(o),
+                        match (o.touched, &o.touching_link) {
+                            (Some(t), Some(l)) => format!(" ({l} touches #{t})"),
+                            _ => String::new(),
+                        }
                     );
                 }
             }

@@ -40,6 +40,10 @@ pub struct VoxelObstacles {
     /// `map_from_shape`: the shape's grid is anchored at the first kept voxel.
     map_from_shape: Iso3,
     count: usize,
+    /// Space outside this box (map frame) counts as occupied: the floor below a floor-aligned
+    /// map and the unmapped space beyond its outermost voxels (walls are not objects of the
+    /// memory, and no view has shown that space free). `None`: unbounded.
+    bounds: Option<(Point3, Point3)>,
 }
 
 impl std::fmt::Debug for VoxelObstacles {
@@ -103,6 +107,7 @@ impl VoxelObstacles {
             shape: Some(shape),
             map_from_shape,
             count: kept.len(),
+            bounds: None,
         })
     }
 
@@ -112,7 +117,15 @@ impl VoxelObstacles {
             shape: None,
             map_from_shape: Iso3::identity(),
             count: 0,
+            bounds: None,
         }
+    }
+
+    /// The same obstacles inside the box `[lo, hi]` (map frame): a capsule reaching out of it
+    /// touches the floor (below `lo.z`) or the unmapped space beyond the map's extent.
+    pub fn with_bounds(mut self, lo: Point3, hi: Point3) -> Self {
+        self.bounds = Some((lo, hi));
+        self
     }
 
     /// Voxels kept (after the exception set).
@@ -190,7 +203,8 @@ impl HeldObject {
 pub struct CollisionChecker<'a> {
     arm: &'a ArmModel,
     config: CollisionConfig,
-    /// Capsules (padded) as parry shapes, in their links' frames.
+    /// Capsules (padded: `finger_padding_m` for the tool's links, `padding_m` for the others)
+    /// as parry shapes, in their links' frames.
     shapes: Vec<Capsule>,
     /// R_i: no point of any capsule is farther than this from arm joint i's origin, in any
     /// configuration, metres (bounds how far a link point moves per radian of joint i).
@@ -201,11 +215,21 @@ pub struct CollisionChecker<'a> {
 
 impl<'a> CollisionChecker<'a> {
     pub fn new(arm: &'a ArmModel, config: &CollisionConfig) -> Self {
-        let pad = config.padding_m;
+        // The tree is ordered parents first, so one pass marks every link below a tool joint.
+        let mut tool_link = vec![false; arm.link_names.len()];
+        for tj in &arm.tree {
+            tool_link[tj.child] =
+                tool_link[tj.parent] || matches!(tj.drive, super::chain::Drive::Tool { .. });
+        }
         let shapes = arm
             .capsules
             .iter()
             .map(|c| {
+                let pad = if tool_link[c.link] {
+                    config.finger_padding_m
+                } else {
+                    config.padding_m
+                };
                 Capsule::new(
                     c.a.coords.cast::<Real>().into(),
                     c.b.coords.cast::<Real>().into(),
@@ -213,17 +237,11 @@ impl<'a> CollisionChecker<'a> {
                 )
             })
             .collect();
-        // The tree is ordered parents first, so one pass marks every link below a tool joint.
-        let mut tool_link = vec![false; arm.link_names.len()];
-        for tj in &arm.tree {
-            tool_link[tj.child] =
-                tool_link[tj.parent] || matches!(tj.drive, super::chain::Drive::Tool { .. });
-        }
         Self {
             arm,
             config: config.clone(),
             shapes,
-            lever_m: lever_arms(arm, pad),
+            lever_m: lever_arms(arm, config.padding_m.max(config.finger_padding_m)),
             tool_link,
         }
     }
@@ -323,6 +341,21 @@ impl<'a> CollisionChecker<'a> {
         map_from_base: &Iso3d,
         obstacles: &VoxelObstacles,
     ) -> Option<Contact> {
+        if let Some((lo, hi)) = &obstacles.bounds {
+            for (c, s) in self.arm.capsules.iter().zip(self.shapes.iter()) {
+                let pose = map_from_base * poses[c.link];
+                let r = s.radius as f64;
+                let (a, b) = (pose.transform_point(&c.a), pose.transform_point(&c.b));
+                let out = (0..3).any(|i| {
+                    a[i].min(b[i]) - r < lo[i] as f64 || a[i].max(b[i]) + r > hi[i] as f64
+                });
+                if out {
+                    return Some(Contact::Environment {
+                        link: self.arm.link_name(c.link).to_string(),
+                    });
+                }
+            }
+        }
         if let Some(vox) = &obstacles.shape {
             let base32 = iso_to_f32(map_from_base);
             let shape_from_map = obstacles.map_from_shape.inverse();

@@ -234,6 +234,23 @@ pub fn pad_band(arm: &ArmModel, g: f64) -> Option<PadBand> {
     })
 }
 
+/// The union of the pad bands over the drive's range (sampled every 0.05 rad, ends included:
+/// the band moves under a millimetre between samples).
+pub fn swept_pad_band(arm: &ArmModel) -> Option<PadBand> {
+    let (lo, hi) = arm.gripper_limits();
+    let n = ((hi - lo) / 0.05).ceil().max(1.0) as usize;
+    let mut out: Option<PadBand> = None;
+    for k in 0..=n {
+        let b = pad_band(arm, lo + (hi - lo) * k as f64 / n as f64)?;
+        out = Some(out.map_or(b, |o| PadBand {
+            z_lo: o.z_lo.min(b.z_lo),
+            z_hi: o.z_hi.max(b.z_hi),
+            half_width_m: o.half_width_m,
+        }));
+    }
+    out
+}
+
 /// A candidate fitted to the object: centred on what lies between the pads.
 #[derive(Clone, Copy, Debug)]
 struct Fit {
@@ -386,7 +403,7 @@ impl GraspPlanner<'_> {
                 report.removed_ik += 1;
                 continue;
             };
-            match self.first_free(
+            let mut result = self.first_free(
                 fit,
                 sol.joints,
                 &points_base,
@@ -394,7 +411,48 @@ impl GraspPlanner<'_> {
                 map_from_base,
                 &solid_map,
                 obstacles,
-            ) {
+            );
+            // IK returns the posture nearest its seed; a pose is often reached free by another
+            // (the upper arm leaning back over a table edge): a few seeded postures are tried
+            // before the candidate is dropped for a collision.
+            let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed);
+            let mut tried_q = vec![sol.joints];
+            for _ in 0..self.config.ik_posture_retries {
+                if !matches!(result, Err(Reject::Collision)) {
+                    break;
+                }
+                let mut seed = [0.0; super::chain::DOF];
+                for (v, l) in seed.iter_mut().zip(arm.limits().iter()) {
+                    *v = rng.random_range(l.lower..=l.upper);
+                }
+                let Ok(alt) = self
+                    .ik
+                    .solve(&fit.base_from_tcp, Frame::Tcp, IkMode::Pose, &seed)
+                else {
+                    continue;
+                };
+                let seen = tried_q.iter().any(|q| {
+                    q.iter()
+                        .zip(alt.joints.iter())
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max)
+                        < 0.05
+                });
+                if seen {
+                    continue;
+                }
+                tried_q.push(alt.joints);
+                result = self.first_free(
+                    fit,
+                    alt.joints,
+                    &points_base,
+                    voxel,
+                    map_from_base,
+                    &solid_map,
+                    obstacles,
+                );
+            }
+            match result {
                 Ok((fit, joints)) => {
                     report.best = Some(Grasp {
                         candidate: GraspCandidate {
@@ -426,12 +484,13 @@ impl GraspPlanner<'_> {
     fn fit(&self, base_from_tcp: &Iso3d, points_base: &[Point3d], voxel: f64) -> Option<Fit> {
         let arm = self.ik.arm();
         let mut pose = *base_from_tcp;
-        let mut g = arm.gripper_limits().0;
+        // The first pass looks over all the pads sweep while closing: a pose backed off
+        // above a flat object has it below the open pads, yet the pads dip onto it as they
+        // close. Later passes take the band at the angle the pads meet the width found; two
+        // settle it (the band moves by millimetres).
+        let mut band = swept_pad_band(arm)?;
         let mut width = 0.0;
-        // Two passes settle it: the band moves by millimetres between the open and the
-        // contact angle.
         for _ in 0..3 {
-            let band = pad_band(arm, g)?;
             let tcp_from_base = pose.inverse();
             let mut range: Option<(f64, f64)> = None;
             for p in points_base {
@@ -443,7 +502,7 @@ impl GraspPlanner<'_> {
             let (lo, hi) = range?;
             pose *= na::Translation3::new(0.0, 0.5 * (lo + hi), 0.0);
             width = hi - lo;
-            g = gripper_for_width(arm, width)?;
+            band = pad_band(arm, gripper_for_width(arm, width)?)?;
         }
         Some(Fit {
             base_from_tcp: pose,
@@ -489,38 +548,32 @@ impl GraspPlanner<'_> {
                 (f, s.joints)
             };
             last_q = q;
-            if self
-                .collision
-                .check(&q, g_open, map_from_base, obstacles)
-                .is_some()
-            {
+            if let Some(c) = self.collision.check(&q, g_open, map_from_base, obstacles) {
+                tracing::debug!(k, contact = %c, "open contact");
                 why = Reject::Collision;
                 continue;
             }
-            if self
-                .collision
-                .link_near_points(
-                    &q,
-                    g_open,
-                    map_from_base,
-                    object_map,
-                    cfg.object_clearance_m,
-                )
-                .is_some()
-            {
+            if let Some(l) = self.collision.link_near_points(
+                &q,
+                g_open,
+                map_from_base,
+                object_map,
+                cfg.object_clearance_m,
+            ) {
+                tracing::debug!(k, link = %l, "object contact");
                 why = Reject::Object;
                 continue;
             }
             let steps = ((f.close_rad - g_open) / cfg.closing_step_rad)
                 .ceil()
                 .max(1.0) as usize;
-            let sweep_hits = (1..=steps).any(|i| {
+            let sweep_hits = (1..=steps).find_map(|i| {
                 let g = g_open + (f.close_rad - g_open) * i as f64 / steps as f64;
                 self.collision
                     .check_grasping(&q, g, map_from_base, obstacles)
-                    .is_some()
             });
-            if sweep_hits {
+            if let Some(c) = sweep_hits {
+                tracing::debug!(k, contact = %c, "closing contact");
                 why = Reject::Closing;
                 continue;
             }
@@ -571,17 +624,31 @@ pub fn top_down_candidates(points_base: &[Point3d], config: &GraspConfig) -> Vec
         hi.z - config.top_grasp_max_depth_m.min(h / 3.0),
     );
     let n = config.top_down_yaws;
-    (0..n)
-        .filter_map(|k| {
-            let yaw = std::f64::consts::PI * k as f64 / n as f64;
-            let up = Vec3d::new(yaw.cos(), yaw.sin(), 0.0);
-            let rot = rotation_from_front_up(&-Vec3d::z(), &up)?;
-            Some(GraspCandidate {
-                map_from_tcp: Iso3d::from_parts(na::Translation3::from(pick), rot),
+    let tilts = config.top_tilt_steps;
+    let mut out = Vec::new();
+    for k in 0..n {
+        let yaw = std::f64::consts::PI * k as f64 / n as f64;
+        let up = Vec3d::new(yaw.cos(), yaw.sin(), 0.0);
+        let Some(rot) = rotation_from_front_up(&-Vec3d::z(), &up) else {
+            continue;
+        };
+        // Straight down, then leaning both ways about the closing axis (tcp y): an object
+        // beyond the reach of a vertical hand is reached by a hand that leans over it.
+        for t in 0..=2 * tilts {
+            let signed = t as f64 - tilts as f64;
+            let angle = if tilts == 0 {
+                0.0
+            } else {
+                config.top_max_tilt_rad * signed / tilts as f64
+            };
+            let tilt = UnitQuatd::from_axis_angle(&Vec3d::y_axis(), angle);
+            out.push(GraspCandidate {
+                map_from_tcp: Iso3d::from_parts(na::Translation3::from(pick), rot * tilt),
                 kind: GraspKind::TopDown,
-            })
-        })
-        .collect()
+            });
+        }
+    }
+    out
 }
 
 /// The pad gap of the xArm gripper at drive angle `g`, metres, from the finger capsules of the

@@ -287,7 +287,7 @@ fn planner_input_errors_are_typed() -> TestResult {
 }
 
 #[test]
-#[ignore = "fails: with 1 cm table voxels and 5 mm link padding the fingertips cannot reach a 1.4 cm pen's sides (issue 16)"]
+#[ignore = "fails: the pen is now grasped, but the cheapest top-down fit closes at 22.5 deg to its axis, not across it (top-down fits lack an antipodal check, issue 16)"]
 fn a_pen_on_a_table_is_grasped_with_the_fingertips_clear_of_the_top() -> TestResult {
     let arm = ArmModel::xarm6()?;
     let cfg = ManipulationConfig::default();
