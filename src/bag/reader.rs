@@ -288,6 +288,7 @@ impl BagReader {
     }
 
     fn load_summary(&mut self) -> Result<(), &'static str> {
+        check_summary_section(&self.map)?;
         let summary = match mcap::Summary::read(&self.map) {
             Ok(Some(s)) => s,
             Ok(None) => return Err("the file has no summary section"),
@@ -499,6 +500,46 @@ impl BagReader {
         });
         Ok(())
     }
+}
+
+/// Walks the summary section with the bounds-checked framing before the `mcap` crate reads
+/// it: every record must lie whole between the footer's `summary_start` and the footer, and
+/// none may be a chunk (the MCAP spec's summary is not chunked). mcap 0.26's summary reader
+/// descends into a chunk it finds there and underflows on a record longer than the chunk
+/// (found by the `bag_reader` fuzz target, `tests/fuzz/regressions/`); such a file is read by
+/// the recovery scan instead.
+fn check_summary_section(map: &[u8]) -> Result<(), &'static str> {
+    const FOOTER_RECORD: usize = 1 + 8 + 20;
+    let Some(footer_at) = map.len().checked_sub(mcap::MAGIC.len() + FOOTER_RECORD) else {
+        return Err("the file is too short to hold a footer");
+    };
+    let footer = &map[footer_at..footer_at + FOOTER_RECORD];
+    if footer[0] != OP_FOOTER {
+        return Err("the footer or summary is unreadable (file cut off?)");
+    }
+    let summary_start = u64::from_le_bytes(footer[9..17].try_into().unwrap_or_default());
+    if summary_start == 0 {
+        return Ok(()); // no summary section: mcap reports `None`
+    }
+    let Some(mut pos) = usize::try_from(summary_start)
+        .ok()
+        .filter(|&p| p >= mcap::MAGIC.len() && p <= footer_at)
+    else {
+        return Err("the footer's summary offset points outside the file");
+    };
+    let section = &map[..footer_at];
+    while pos < footer_at {
+        match records::next_record(section, pos) {
+            Next::Record(rec) if rec.opcode == OP_CHUNK => {
+                return Err("the summary section holds a chunk");
+            }
+            Next::Record(rec) => pos = rec.offset + 9 + rec.body.len(),
+            Next::End | Next::Truncated { .. } => {
+                return Err("a summary record runs past the footer");
+            }
+        }
+    }
+    Ok(())
 }
 
 /// (profile, library) from the Header record that follows the magic.
