@@ -49,6 +49,8 @@ dds_messages!(
     sensor_msgs::RegionOfInterest,
     sensor_msgs::CameraInfo,
     sensor_msgs::JointState,
+    sensor_msgs::PointField,
+    sensor_msgs::PointCloud2,
     std_msgs::Header,
     std_msgs::StringMsg,
     std_msgs::ColorRGBA,
