@@ -220,17 +220,16 @@ impl Decompressor {
                     .map_err(|_| ChunkFault::Decompress)?;
             }
             "lz4" => {
-                out.resize(size, 0);
-                let mut dec = lz4::Decoder::new(head.data).map_err(|_| ChunkFault::Decompress)?;
-                dec.read_exact(out).map_err(|_| ChunkFault::Decompress)?;
-                // The frame must end here: one more byte means the header lied about the size.
-                let mut probe = [0u8; 1];
-                if matches!(dec.read(&mut probe), Ok(n) if n > 0) {
-                    return Err(ChunkFault::SizeMismatch {
-                        declared: head.uncompressed_size,
-                        actual: head.uncompressed_size + 1,
-                    });
-                }
+                // Reserved, not filled: memory follows what the frame really holds, so a 4 KB
+                // chunk that claims 570 MB costs 4 KB (a zero-filled buffer of the claimed size
+                // was the bag_reader fuzz target's slow unit). One byte past the claim means
+                // the header lied about the size. LZ4 cannot expand more than 255:1, so an
+                // honest header never needs more than this reservation.
+                out.reserve(size.min(head.data.len().saturating_mul(256)));
+                let dec = lz4::Decoder::new(head.data).map_err(|_| ChunkFault::Decompress)?;
+                dec.take(head.uncompressed_size + 1)
+                    .read_to_end(out)
+                    .map_err(|_| ChunkFault::Decompress)?;
             }
             other => return Err(ChunkFault::Compression(other.to_string())),
         }
@@ -286,5 +285,71 @@ fn read_until_error(mut r: impl Read, out: &mut Vec<u8>) {
             Ok(0) | Err(_) => break,
             Ok(n) => out.extend_from_slice(&buf[..n]),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+
+    fn lz4_frame(data: &[u8]) -> Vec<u8> {
+        let mut enc = lz4::EncoderBuilder::new()
+            .build(Vec::new())
+            .expect("lz4 encoder");
+        enc.write_all(data).expect("compress");
+        let (frame, result) = enc.finish();
+        result.expect("finish");
+        frame
+    }
+
+    fn head<'a>(frame: &'a [u8], uncompressed_size: u64) -> ChunkHead<'a> {
+        ChunkHead {
+            start_time: 0,
+            uncompressed_size,
+            uncompressed_crc: 0,
+            compression: "lz4",
+            compressed_size: frame.len() as u64,
+            data: frame,
+        }
+    }
+
+    #[test]
+    fn an_lz4_chunk_decompresses_to_its_declared_size_only() {
+        let data: Vec<u8> = (0..10_000u32).map(|i| (i % 251) as u8).collect();
+        let frame = lz4_frame(&data);
+        let mut out = Vec::new();
+        let mut dec = Decompressor::new();
+        assert!(
+            dec.decompress(&head(&frame, data.len() as u64), &mut out)
+                .is_ok()
+        );
+        assert_eq!(out, data);
+        // One byte short of the frame, or one byte more: the header lied.
+        for declared in [data.len() as u64 - 1, data.len() as u64 + 1] {
+            let fault = dec.decompress(&head(&frame, declared), &mut out);
+            assert!(
+                matches!(fault, Err(ChunkFault::SizeMismatch { .. })),
+                "{declared}"
+            );
+        }
+    }
+
+    /// A small frame that claims half a gigabyte must not cost half a gigabyte (the
+    /// bag_reader fuzz target's slow unit: 570 MB resident for a 4 KB input).
+    #[test]
+    fn a_small_lz4_chunk_claiming_a_huge_size_allocates_little() {
+        let frame = lz4_frame(&[7u8; 1000]);
+        let mut out = Vec::new();
+        let fault = Decompressor::new().decompress(&head(&frame, 500 << 20), &mut out);
+        assert!(matches!(
+            fault,
+            Err(ChunkFault::SizeMismatch { actual: 1000, .. })
+        ));
+        assert!(
+            out.capacity() < 1 << 20,
+            "reserved {} bytes",
+            out.capacity()
+        );
     }
 }
