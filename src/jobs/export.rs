@@ -4,9 +4,8 @@
 
 use super::{JobError, Report};
 use crate::bag::{BagWriter, ChannelInfo, Compression};
-use crate::memory::graph_json::SceneGraphJson;
 use crate::report::foxglove::{SCENE_SCHEMA_NAME, scene_update, scene_update_schema, voxel_cloud};
-use crate::store::{Store, StoreError};
+use crate::store::Store;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -53,19 +52,8 @@ impl Report for ExportSummary {
 /// Runs `export`.
 pub fn export(opts: &ExportOptions) -> Result<ExportSummary, JobError> {
     let store = Store::open(&opts.memory)?;
-    let version = match opts.version {
-        Some(v) => v,
-        None => store.head()?.ok_or_else(|| StoreError::Empty {
-            path: store.path().to_path_buf(),
-        })?,
-    };
-    let (map, graph) = store.load(Some(version))?;
-    let stamp_ns = store
-        .versions()?
-        .iter()
-        .find(|i| i.version == version)
-        .map_or(0, |i| i.stamp_ns);
-    let doc = SceneGraphJson::new(version, stamp_ns, &map, &graph);
+    let (doc, map) = super::memory_folder::version_document(&store, opts.version)?;
+    let (version, stamp_ns) = (doc.version, doc.stamp_ns);
     let cloud = voxel_cloud(&map, stamp_ns);
     let scene = serde_json::to_vec(&scene_update(&doc)).map_err(|source| JobError::Json {
         path: opts.foxglove.clone(),

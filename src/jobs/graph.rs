@@ -1,9 +1,9 @@
 //! `dovsg graph`: the scene graph of a memory version (DESIGN §4 JSON, or a table for people),
 //! or what changed between two versions.
 
-use super::{JobError, Report};
+use super::{JobError, Report, memory_folder};
 use crate::memory::graph_json::{GraphDiff, MovedRule, SceneGraphJson, vanished_shares};
-use crate::store::{Store, StoreError};
+use crate::store::Store;
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -69,38 +69,17 @@ fn graph_table(g: &SceneGraphJson) -> String {
 
 /// The scene-graph document of `version` (default: the current one).
 pub fn graph_document(store: &Store, version: Option<u32>) -> Result<SceneGraphJson, JobError> {
-    Ok(graph_version(store, version)?.0)
-}
-
-/// The document of `version` (default: the current one) and the map it was made from.
-fn graph_version(
-    store: &Store,
-    version: Option<u32>,
-) -> Result<(SceneGraphJson, crate::memory::map::ObjectMap), JobError> {
-    let version = match version {
-        Some(v) => v,
-        None => store.head()?.ok_or_else(|| StoreError::Empty {
-            path: store.path().to_path_buf(),
-        })?,
-    };
-    let (map, graph) = store.load(Some(version))?;
-    let stamp = store
-        .versions()?
-        .iter()
-        .find(|i| i.version == version)
-        .map(|i| i.stamp_ns)
-        .unwrap_or(0);
-    Ok((SceneGraphJson::new(version, stamp, &map, &graph), map))
+    Ok(memory_folder::version_document(store, version)?.0)
 }
 
 /// Runs `graph`.
 pub fn graph(opts: &GraphOptions) -> Result<GraphOutput, JobError> {
     let store = Store::open(&opts.memory)?;
-    super::memory_folder::refresh_scene_graph(&opts.memory, &store, false);
-    let (after, after_map) = graph_version(&store, opts.version)?;
+    memory_folder::refresh_scene_graph(&opts.memory, &store, false);
+    let (after, after_map) = memory_folder::version_document(&store, opts.version)?;
     Ok(match opts.diff_from {
         Some(from) => {
-            let (before, before_map) = graph_version(&store, Some(from))?;
+            let (before, before_map) = memory_folder::version_document(&store, Some(from))?;
             let vanished = vanished_shares(&before_map, &after_map);
             GraphOutput::Diff(GraphDiff::between(&before, &after, &opts.moved, &vanished))
         }

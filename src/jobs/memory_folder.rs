@@ -87,15 +87,7 @@ pub fn refresh_scene_graph(dir: &Path, store: &Store, locked: bool) {
             _ => return,
         }
     };
-    let derived = (|| -> Result<SceneGraphJson, JobError> {
-        let (map, graph) = store.load(Some(head))?;
-        let stamp = store
-            .versions()?
-            .iter()
-            .find(|v| v.version == head)
-            .map_or(0, |v| v.stamp_ns);
-        Ok(SceneGraphJson::new(head, stamp, &map, &graph))
-    })();
+    let derived = version_document(store, Some(head)).map(|(doc, _)| doc);
     match derived.and_then(|json| write_scene_graph(dir, &json)) {
         Ok(()) => warn(&format!(
             "{} was missing or stale; re-derived it from version {head} of the store",
@@ -103,6 +95,28 @@ pub fn refresh_scene_graph(dir: &Path, store: &Store, locked: bool) {
         )),
         Err(e) => warn(&format!("{SCENE_GRAPH_FILE} could not be re-derived: {e}")),
     }
+}
+
+/// The document of `version` (default: the head) and the map it was made from, stamped with
+/// the version's last bag time: what `graph`, `report`, `export` and the scene-graph refresh
+/// all show of a stored version.
+pub fn version_document(
+    store: &Store,
+    version: Option<u32>,
+) -> Result<(SceneGraphJson, ObjectMap), JobError> {
+    let version = match version {
+        Some(v) => v,
+        None => store.head()?.ok_or_else(|| StoreError::Empty {
+            path: store.path().to_path_buf(),
+        })?,
+    };
+    let (map, graph) = store.load(Some(version))?;
+    let stamp = store
+        .versions()?
+        .iter()
+        .find(|v| v.version == version)
+        .map_or(0, |v| v.stamp_ns);
+    Ok((SceneGraphJson::new(version, stamp, &map, &graph), map))
 }
 
 /// A config key whose value disagrees with the stored map's.

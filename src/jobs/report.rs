@@ -2,16 +2,16 @@
 //! outlined and labelled, the navigation grid behind, changes since `--diff` drawn),
 //! `graph.svg` + `graph.png` (the scene graph as a tree) and `report.html` holding both.
 
-use super::{JobError, Report};
+use super::{JobError, Report, memory_folder};
 use crate::config::Config;
-use crate::memory::graph_json::{GraphDiff, MovedRule, SceneGraphJson, vanished_shares};
+use crate::memory::graph_json::{GraphDiff, MovedRule, vanished_shares};
 use crate::memory::map::ObjectMap;
 use crate::navigation::NavGrid;
 use crate::report::map::DEFAULT_PX_PER_M;
 use crate::report::{
     ColourBy, HtmlPage, MapDiff, MapInput, encode_png, layout_graph, render_map, svg_to_pixmap,
 };
-use crate::store::{Store, StoreError};
+use crate::store::Store;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -66,18 +66,6 @@ impl Report for ReportSummary {
     }
 }
 
-/// A version's map and graph document.
-fn load_version(store: &Store, version: u32) -> Result<(ObjectMap, SceneGraphJson), JobError> {
-    let (map, graph) = store.load(Some(version))?;
-    let stamp = store
-        .versions()?
-        .iter()
-        .find(|i| i.version == version)
-        .map_or(0, |i| i.stamp_ns);
-    let doc = SceneGraphJson::new(version, stamp, &map, &graph);
-    Ok((map, doc))
-}
-
 /// The navigation grid of a map, or none (the map is still drawn) when it cannot be made.
 fn grid_of(config: &Config, store: &Store, map: &ObjectMap) -> Option<NavGrid> {
     let view = match super::navigate::memory_view(config, store, map) {
@@ -104,18 +92,13 @@ fn write(path: &Path, bytes: &[u8]) -> Result<(), JobError> {
 pub fn report(config: &Config, opts: &ReportOptions) -> Result<ReportSummary, JobError> {
     let bar = super::progress_bar(5, "report", opts.quiet);
     let store = Store::open(&opts.memory)?;
-    let version = match opts.version {
-        Some(v) => v,
-        None => store.head()?.ok_or_else(|| StoreError::Empty {
-            path: store.path().to_path_buf(),
-        })?,
-    };
-    let (map, doc) = load_version(&store, version)?;
+    let (doc, map) = memory_folder::version_document(&store, opts.version)?;
+    let version = doc.version;
     let before = opts
         .diff_from
-        .map(|from| load_version(&store, from))
+        .map(|from| memory_folder::version_document(&store, Some(from)))
         .transpose()?;
-    let diff = before.as_ref().map(|(before_map, before_doc)| {
+    let diff = before.as_ref().map(|(before_doc, before_map)| {
         GraphDiff::between(
             before_doc,
             &doc,
@@ -132,7 +115,7 @@ pub fn report(config: &Config, opts: &ReportOptions) -> Result<ReportSummary, Jo
         map: &map,
         grid: grid.as_ref(),
         diff: match (&before, &diff) {
-            (Some((before, _)), Some(diff)) => Some(MapDiff { before, diff }),
+            (Some((_, before)), Some(diff)) => Some(MapDiff { before, diff }),
             _ => None,
         },
         colour: opts.colour,

@@ -40,10 +40,6 @@ pub struct VoxelObstacles {
     /// `map_from_shape`: the shape's grid is anchored at the first kept voxel.
     map_from_shape: Iso3,
     count: usize,
-    /// Space outside this box (map frame) counts as occupied: the floor below a floor-aligned
-    /// map and the unmapped space beyond its outermost voxels (walls are not objects of the
-    /// memory, and no view has shown that space free). `None`: unbounded.
-    bounds: Option<(Point3, Point3)>,
 }
 
 impl std::fmt::Debug for VoxelObstacles {
@@ -107,7 +103,6 @@ impl VoxelObstacles {
             shape: Some(shape),
             map_from_shape,
             count: kept.len(),
-            bounds: None,
         })
     }
 
@@ -117,15 +112,7 @@ impl VoxelObstacles {
             shape: None,
             map_from_shape: Iso3::identity(),
             count: 0,
-            bounds: None,
         }
-    }
-
-    /// The same obstacles inside the box `[lo, hi]` (map frame): a capsule reaching out of it
-    /// touches the floor (below `lo.z`) or the unmapped space beyond the map's extent.
-    pub fn with_bounds(mut self, lo: Point3, hi: Point3) -> Self {
-        self.bounds = Some((lo, hi));
-        self
     }
 
     /// Voxels kept (after the exception set).
@@ -341,21 +328,6 @@ impl<'a> CollisionChecker<'a> {
         map_from_base: &Iso3d,
         obstacles: &VoxelObstacles,
     ) -> Option<Contact> {
-        if let Some((lo, hi)) = &obstacles.bounds {
-            for (c, s) in self.arm.capsules.iter().zip(self.shapes.iter()) {
-                let pose = map_from_base * poses[c.link];
-                let r = s.radius as f64;
-                let (a, b) = (pose.transform_point(&c.a), pose.transform_point(&c.b));
-                let out = (0..3).any(|i| {
-                    a[i].min(b[i]) - r < lo[i] as f64 || a[i].max(b[i]) + r > hi[i] as f64
-                });
-                if out {
-                    return Some(Contact::Environment {
-                        link: self.arm.link_name(c.link).to_string(),
-                    });
-                }
-            }
-        }
         if let Some(vox) = &obstacles.shape {
             let base32 = iso_to_f32(map_from_base);
             let shape_from_map = obstacles.map_from_shape.inverse();

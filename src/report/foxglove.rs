@@ -112,22 +112,8 @@ pub fn scene_update(doc: &SceneGraphJson) -> Value {
         );
         entities.push(Value::Object(e));
     }
-    let centroid = |id: u32| {
-        doc.objects
-            .iter()
-            .find(|o| o.id == id)
-            .map(|o| o.centroid.map(f64::from))
-    };
     let mut lines = Vec::new();
-    for e in &doc.edges {
-        let Some(c) = centroid(e.child) else { continue };
-        let p = match e.parent {
-            Some(p) => match centroid(p) {
-                Some(p) => p,
-                None => continue,
-            },
-            None => [c[0], c[1], 0.0],
-        };
+    for (e, c, p) in super::edge_segments(doc) {
         lines.push(json!({
             "type": 2,
             "pose": pose([0.0; 3]),

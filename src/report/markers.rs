@@ -76,12 +76,6 @@ pub fn marker_array(doc: &SceneGraphJson) -> MarkerArray {
             ..base("labels", id, Marker::TEXT_VIEW_FACING)
         });
     }
-    let centroid = |id: u32| {
-        doc.objects
-            .iter()
-            .find(|o| o.id == id)
-            .map(|o| o.centroid.map(f64::from))
-    };
     let mut lines = Marker {
         scale: Vector3 {
             x: 0.01,
@@ -92,15 +86,7 @@ pub fn marker_array(doc: &SceneGraphJson) -> MarkerArray {
         pose: at([0.0; 3]),
         ..base("relations", 0, Marker::LINE_LIST)
     };
-    for e in &doc.edges {
-        let Some(c) = centroid(e.child) else { continue };
-        let p = match e.parent {
-            Some(p) => match centroid(p) {
-                Some(p) => p,
-                None => continue,
-            },
-            None => [c[0], c[1], 0.0],
-        };
+    for (_, c, p) in super::edge_segments(doc) {
         for q in [c, p] {
             lines.points.push(Point {
                 x: q[0],

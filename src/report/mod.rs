@@ -18,6 +18,8 @@ pub use html::{HtmlPage, base64};
 pub use map::{ColourBy, MapDiff, MapInput, MapPicture, render_map};
 pub use raster::{encode_png, svg_to_pixmap};
 
+use crate::memory::graph_json::{EdgeJson, SceneGraphJson};
+
 /// Why a picture could not be made.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
@@ -33,6 +35,28 @@ pub enum ReportError {
         what: &'static str,
         source: png::EncodingError,
     },
+}
+
+/// Each scene-graph edge as a 3D segment, child centroid first: to the parent's centroid, or
+/// straight down to the floor for a root. Edges naming an object the document lacks are
+/// skipped. The Foxglove scene and the RViz markers draw relations from this one list.
+pub fn edge_segments(doc: &SceneGraphJson) -> Vec<(&EdgeJson, [f64; 3], [f64; 3])> {
+    let centroids: std::collections::BTreeMap<u32, [f64; 3]> = doc
+        .objects
+        .iter()
+        .map(|o| (o.id, o.centroid.map(f64::from)))
+        .collect();
+    doc.edges
+        .iter()
+        .filter_map(|e| {
+            let c = *centroids.get(&e.child)?;
+            let p = match e.parent {
+                Some(p) => *centroids.get(&p)?,
+                None => [c[0], c[1], 0.0],
+            };
+            Some((e, c, p))
+        })
+        .collect()
 }
 
 /// Distinct colours for objects (Sasha Trubetskoy's list, the darker half first so labels on
