@@ -225,6 +225,10 @@ pub struct GraspConfig {
     pub antipodal_max_angle_rad: f64,
     /// Rotations about the closing axis tried per antipodal pair.
     pub antipodal_approaches: usize,
+    /// A fitted top-down grasp is kept only when the faces its pads press
+    /// lie within this angle of the pads and the line between them within this angle of the
+    /// closing axis, radians (a flat pad's friction cone; pi/2 turns the check off).
+    pub pad_contact_max_angle_rad: f64,
     /// Seed of the antipodal sampler (determinism).
     pub seed: u64,
     /// Top-down candidates at this many closing directions, evenly spaced over half a turn
@@ -271,6 +275,7 @@ impl Default for GraspConfig {
             antipodal_samples: 64,
             antipodal_max_angle_rad: 20f64.to_radians(),
             antipodal_approaches: 5,
+            pad_contact_max_angle_rad: 20f64.to_radians(),
             seed: 0,
             top_down_yaws: 8,
             top_tilt_steps: 0,
@@ -318,6 +323,12 @@ impl GraspConfig {
         in_range(
             "manipulation.grasp.antipodal_max_angle_rad",
             self.antipodal_max_angle_rad,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+        )?;
+        in_range(
+            "manipulation.grasp.pad_contact_max_angle_rad",
+            self.pad_contact_max_angle_rad,
             0.0,
             std::f64::consts::FRAC_PI_2,
         )?;

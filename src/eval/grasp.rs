@@ -342,7 +342,11 @@ fn simulate_close(
 /// The filter that removed most candidates of a failed plan.
 fn no_grasp_reason(f: &GraspFilters) -> &'static str {
     if f.tried == 0 {
-        return "opening";
+        return if f.removed_slip > 0 {
+            "slip"
+        } else {
+            "opening"
+        };
     }
     let reasons = [
         (f.removed_ik, "ik"),
@@ -440,11 +444,15 @@ pub fn evaluate_grasp_seed(
     let arm = ArmModel::xarm6()?;
     let world = TrueWorld::new(&scene);
     let mut objects = Vec::new();
-    for o in scene
+    let small: Vec<_> = scene
         .objects
         .iter()
         .filter(|o| o.kind == ObjectKind::Small && o.visible && !o.hidden)
-    {
+        .collect();
+    // Planning a grasp takes up to a few seconds an object (IK and the closing sweeps).
+    let bar = crate::jobs::progress_bar(small.len() as u64, "grasping", opts.quiet);
+    for o in small {
+        bar.inc(1);
         let mut r = ObjectGraspResult {
             true_id: o.id,
             class: o.class.clone(),
@@ -493,6 +501,7 @@ pub fn evaluate_grasp_seed(
         tracing::info!(seed, id = o.id, class = %o.class, ?outcome, "grasp checked");
         objects.push(r);
     }
+    bar.finish_and_clear();
     Ok(SeedGraspResult { seed, objects })
 }
 

@@ -321,6 +321,8 @@ pub struct GraspOut {
 pub struct GraspFilters {
     pub candidates: usize,
     pub removed_opening: usize,
+    /// The pads would not meet the object squarely (it would turn or slide in the grasp).
+    pub removed_slip: usize,
     /// Tried cheapest first up to the winner; the filters below count among these.
     pub tried: usize,
     pub removed_ik: usize,
@@ -405,6 +407,7 @@ pub fn filters_of(r: &GraspReport) -> GraspFilters {
     GraspFilters {
         candidates: r.candidates,
         removed_opening: r.removed_opening,
+        removed_slip: r.removed_slip,
         tried: r.tried,
         removed_ik: r.removed_ik,
         removed_collision: r.removed_collision,
@@ -632,9 +635,10 @@ impl Report for GraspOutput {
         }
         let f = &self.filters;
         out += &format!(
-            "candidates {}: removed by opening {}; tried {} cheapest first: removed by IK {}, collision {}, touching the object {}, closing {}\n",
+            "candidates {}: removed by opening {}, slip {}; tried {} cheapest first: removed by IK {}, collision {}, touching the object {}, closing {}\n",
             f.candidates,
             f.removed_opening,
+            f.removed_slip,
             f.tried,
             f.removed_ik,
             f.removed_collision,

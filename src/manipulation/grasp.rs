@@ -59,6 +59,13 @@ pub struct GraspReport {
     /// Removed because the pads would close on nothing or the object is wider than the opening
     /// (less the clearance on both sides).
     pub removed_opening: usize,
+    /// Top-down candidates removed because the pads would not meet the object squarely: a
+    /// pressed face, or the line between the two, is further than `pad_contact_max_angle_rad`
+    /// from the pads' own directions (a pad pressed at an angle on a flat side turns the
+    /// object or slides off it). Top-down closing directions are sampled blind to the
+    /// object's shape; antipodal candidates are chosen by their normals, external ones by the
+    /// grasp network, and DovSG's side grasp is kept as DovSG makes it.
+    pub removed_slip: usize,
     /// Candidates that fit the opening and were tried, cheapest first, up to the winner; the
     /// filters below count among these.
     pub tried: usize,
@@ -386,6 +393,10 @@ impl GraspPlanner<'_> {
                 report.removed_opening += 1;
                 continue;
             };
+            if c.kind == GraspKind::TopDown && !self.meets_squarely(&fit, &points_base, voxel) {
+                report.removed_slip += 1;
+                continue;
+            }
             let cost = grasp_cost(
                 &fit.base_from_tcp,
                 &ready_tcp,
@@ -509,6 +520,77 @@ impl GraspPlanner<'_> {
             width_m: width,
             close_rad: gripper_for_width(arm, (width - voxel).max(0.0))?,
         })
+    }
+
+    /// Whether the pads of a fitted pose meet the object squarely, judged in the plane the
+    /// pads close in (tcp x across the pad, y the closing axis) at the pads' height. On each
+    /// side the face a pad presses is the object's voxels within 1.5 voxels of that side's
+    /// extreme, over the pad's width and a voxel beyond it. Two conditions, both from the
+    /// friction cone (`pad_contact_max_angle_rad`) of a flat pad:
+    /// - the face's principal direction lies within the angle of the pad (tcp x): a pad
+    ///   pressed on a face at an angle touches it with its rim, and the contact normal, the
+    ///   face's, is outside the cone, so the object turns or slides;
+    /// - the line between the two faces' centres lies within the angle of the closing axis.
+    ///
+    /// Across a pen both hold; at 22.5 or 45 deg to it the pads' rims press the pen's sides.
+    /// A round side, or a corner between two faces, is symmetric about the pad's middle and
+    /// met squarely from any direction.
+    fn meets_squarely(&self, fit: &Fit, points_base: &[Point3d], voxel: f64) -> bool {
+        if self.config.pad_contact_max_angle_rad >= std::f64::consts::FRAC_PI_2 {
+            return true;
+        }
+        let Some(band) = pad_band(self.ik.arm(), fit.close_rad) else {
+            return false;
+        };
+        let tcp_from_base = fit.base_from_tcp.inverse();
+        let at_height: Vec<Point3d> = points_base
+            .iter()
+            .map(|p| tcp_from_base.transform_point(p))
+            .filter(|q| q.z >= band.z_lo && q.z <= band.z_hi)
+            .collect();
+        let between = || {
+            at_height
+                .iter()
+                .filter(|q| q.x.abs() <= band.half_width_m)
+                .map(|q| q.y)
+        };
+        let (Some(lo), Some(hi)) = (between().reduce(f64::min), between().reduce(f64::max)) else {
+            return false;
+        };
+        let cos_max = self.config.pad_contact_max_angle_rad.cos();
+        // The face near one extreme: its centre, and whether its principal direction is
+        // within the cone of tcp x (a single point or a symmetric patch has none, and passes).
+        let face = |inward: f64, extreme: f64| {
+            let near: Vec<&Point3d> = at_height
+                .iter()
+                .filter(|q| {
+                    q.x.abs() <= band.half_width_m + voxel
+                        && (q.y - extreme) * inward <= 1.5 * voxel + 1e-9
+                })
+                .collect();
+            let n = near.len().max(1) as f64;
+            let c = near.iter().fold(Vec3d::zeros(), |a, q| a + q.coords / n);
+            let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+            for q in &near {
+                let (dx, dy) = (q.x - c.x, q.y - c.y);
+                sxx += dx * dx;
+                syy += dy * dy;
+                sxy += dx * dy;
+            }
+            // The principal axis of the 2 x 2 scatter, as the cosine of its angle to x.
+            let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+            let flat = sxx - syy;
+            let square = (flat.hypot(2.0 * sxy) < 1e-12) || angle.cos().abs() >= cos_max;
+            (c, square)
+        };
+        let ((a, a_square), (b, b_square)) = (face(1.0, lo), face(-1.0, hi));
+        if !(a_square && b_square) {
+            return false;
+        }
+        let d = b - a;
+        // Faces a voxel apart or less are one contact: the axis is taken as y.
+        let across = d.y.abs().max(voxel);
+        d.x.hypot(d.z).atan2(across) <= self.config.pad_contact_max_angle_rad
     }
 
     /// The candidate, or the first of its back-offs along the approach, whose checks all pass:

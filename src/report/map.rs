@@ -7,7 +7,6 @@
 use super::raster::{FONT_FAMILY, render_over, white_canvas};
 use super::{ReportError, escape, hex, object_colour};
 use crate::geometry::math::Real;
-use crate::memory::footprint::{CellHull, Footprint};
 use crate::memory::graph_json::GraphDiff;
 use crate::memory::map::ObjectMap;
 use crate::memory::object::MapObject;
@@ -142,25 +141,6 @@ fn columns(o: &MapObject) -> BTreeMap<[i32; 2], (i32, [u8; 3])> {
     top
 }
 
-/// The footprint hull of an object in world metres (cell centres), counter-clockwise.
-fn hull_m(o: &MapObject, voxel: Real) -> Vec<[f64; 2]> {
-    let keys: Vec<_> = o.voxels.keys().copied().collect();
-    let fp = Footprint::of_keys(&keys);
-    CellHull::of_cells(&fp.cells)
-        .map(|h| {
-            h.vertices
-                .iter()
-                .map(|v| {
-                    [
-                        f64::from(v[0] as Real * voxel),
-                        f64::from(v[1] as Real * voxel),
-                    ]
-                })
-                .collect()
-        })
-        .unwrap_or_default()
-}
-
 fn centroid_xy(o: &MapObject, voxel: Real) -> Option<[f64; 2]> {
     o.centroid(voxel).map(|c| [f64::from(c.x), f64::from(c.y)])
 }
@@ -207,40 +187,82 @@ impl Labels {
     }
 }
 
-fn polygon_points(pic: &MapPicture, hull: &[[f64; 2]], pad_px: f64) -> String {
-    // Cells are drawn as squares around their centres: pad the hull by half a voxel outward
-    // from its own centre so the outline encloses the drawn pixels.
-    let n = hull.len().max(1) as f64;
-    let c = hull
+/// Side of the blocks an outline is traced on, metres: coarse enough that the gaps of a seen
+/// surface close, fine enough that a door stands apart from its cabinet.
+const OUTLINE_BLOCK_M: Real = 0.03;
+
+/// The footprint's outline as SVG path data, in picture pixels: the boundary of the object's
+/// occupied columns, traced on blocks of about [`OUTLINE_BLOCK_M`] and closed by one block (a
+/// 3 x 3 dilation, then an erosion) so the gaps of a seen surface draw no holes. Unlike the
+/// convex hull, an opened door or an L-shaped sofa keeps its shape: the hull of a cabinet
+/// and its open door is a triangle over empty floor.
+fn outline_path(o: &MapObject, voxel: Real, pic: &MapPicture) -> String {
+    let b = (OUTLINE_BLOCK_M / voxel).round().max(1.0) as i32;
+    let blocks: BTreeSet<[i32; 2]> = o
+        .voxels
+        .keys()
+        .map(|k| [k[0].div_euclid(b), k[1].div_euclid(b)])
+        .collect();
+    let around =
+        |c: [i32; 2]| (-1..=1).flat_map(move |dx| (-1..=1).map(move |dy| [c[0] + dx, c[1] + dy]));
+    let dilated: BTreeSet<[i32; 2]> = blocks.iter().flat_map(|c| around(*c)).collect();
+    let closed: BTreeSet<[i32; 2]> = dilated
         .iter()
-        .fold([0.0, 0.0], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n]);
-    let (cx, cy) = pic.to_px(c[0], c[1]);
-    hull.iter()
-        .map(|p| {
-            let (x, y) = pic.to_px(p[0], p[1]);
-            let (dx, dy) = (x - cx, y - cy);
-            let len = dx.hypot(dy).max(1e-9);
-            format!("{:.1},{:.1}", x + pad_px * dx / len, y + pad_px * dy / len)
-        })
-        .collect::<Vec<_>>()
-        .join(" ")
+        .copied()
+        .filter(|c| around(*c).all(|n| dilated.contains(&n)))
+        .collect();
+    // Unit boundary edges in block corner units (block [x, y] spans x..x+1, y..y+1): vertical
+    // ones keyed by their x, horizontal ones by their y, then merged into runs.
+    let mut vertical: BTreeMap<i32, Vec<i32>> = BTreeMap::new();
+    let mut horizontal: BTreeMap<i32, Vec<i32>> = BTreeMap::new();
+    for &[x, y] in &closed {
+        for (dx, line) in [(-1, x), (1, x + 1)] {
+            if !closed.contains(&[x + dx, y]) {
+                vertical.entry(line).or_default().push(y);
+            }
+        }
+        for (dy, line) in [(-1, y), (1, y + 1)] {
+            if !closed.contains(&[x, y + dy]) {
+                horizontal.entry(line).or_default().push(x);
+            }
+        }
+    }
+    // A corner unit u lies at world (u b - 1/2) voxels: a block's outer voxel edge.
+    let world = |u: i32| f64::from((u * b) as Real - 0.5) * f64::from(voxel);
+    let mut d = String::new();
+    let mut runs = |lines: BTreeMap<i32, Vec<i32>>, is_vertical: bool| {
+        for (line, mut units) in lines {
+            units.sort_unstable();
+            let mut i = 0;
+            while i < units.len() {
+                let mut j = i;
+                while j + 1 < units.len() && units[j + 1] == units[j] + 1 {
+                    j += 1;
+                }
+                let (a, z) = (world(units[i]), world(units[j] + 1));
+                let l = world(line);
+                let ((x0, y0), (x1, y1)) = if is_vertical {
+                    (pic.to_px(l, a), pic.to_px(l, z))
+                } else {
+                    (pic.to_px(a, l), pic.to_px(z, l))
+                };
+                let _ = write!(d, "M{x0:.1},{y0:.1}L{x1:.1},{y1:.1}");
+                i = j + 1;
+            }
+        }
+    };
+    runs(vertical, true);
+    runs(horizontal, false);
+    d
 }
 
-/// One outline: a polygon for a hull of three or more vertices, else a small square.
-fn outline(svg: &mut String, pic: &MapPicture, hull: &[[f64; 2]], style: &str, pad_px: f64) {
-    if hull.len() >= 3 {
+/// One object's outline (see [`outline_path`]) in `style`.
+fn outline(svg: &mut String, pic: &MapPicture, o: &MapObject, voxel: Real, style: &str) {
+    let d = outline_path(o, voxel, pic);
+    if !d.is_empty() {
         let _ = writeln!(
             svg,
-            r#"<polygon points="{}" fill="none" {style}/>"#,
-            polygon_points(pic, hull, pad_px)
-        );
-    } else if let Some(p) = hull.first() {
-        let (x, y) = pic.to_px(p[0], p[1]);
-        let _ = writeln!(
-            svg,
-            r#"<rect x="{:.1}" y="{:.1}" width="8" height="8" fill="none" {style}/>"#,
-            x - 4.0,
-            y - 4.0
+            r#"<path d="{d}" fill="none" stroke-linecap="square" {style}/>"#
         );
     }
 }
@@ -332,7 +354,6 @@ pub fn render_map(input: &MapInput<'_>) -> Result<MapPicture, ReportError> {
 /// Outlines, arrows, labels and the legend, as SVG in picture pixels.
 fn overlay(input: &MapInput<'_>, pic: &MapPicture) -> String {
     let voxel = input.map.voxel_size;
-    let pad = 0.5 * f64::from(voxel) * pic.px_per_m + 1.0;
     let (w, h) = (pic.pixmap.width(), pic.pixmap.height());
     let mut svg = format!(
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="{FONT_FAMILY}">"#
@@ -372,13 +393,12 @@ fn overlay(input: &MapInput<'_>, pic: &MapPicture) -> String {
             let Some(o) = d.before.objects.get(&r.id) else {
                 continue;
             };
-            let hull = hull_m(o, d.before.voxel_size);
             outline(
                 &mut svg,
                 pic,
-                &hull,
+                o,
+                d.before.voxel_size,
                 &format!(r#"stroke="{REMOVED}" stroke-width="2" stroke-dasharray="6,4""#),
-                pad,
             );
             if let Some((x, y)) = label_anchor(o, d.before.voxel_size, pic) {
                 let t = format!("{} #{} (removed)", o.class, o.id);
@@ -388,20 +408,18 @@ fn overlay(input: &MapInput<'_>, pic: &MapPicture) -> String {
         // Moved objects: the old outline dotted where it stood.
         for id in moved.keys() {
             if let Some(o) = d.before.objects.get(id) {
-                let hull = hull_m(o, d.before.voxel_size);
                 outline(
                     &mut svg,
                     pic,
-                    &hull,
+                    o,
+                    d.before.voxel_size,
                     &format!(r#"stroke="{MOVED}" stroke-width="1.5" stroke-dasharray="2,3""#),
-                    pad,
                 );
             }
         }
     }
 
     for (id, o) in &input.map.objects {
-        let hull = hull_m(o, voxel);
         let style = if added.contains(id) {
             format!(r#"stroke="{ADDED}" stroke-width="4""#)
         } else {
@@ -413,14 +431,17 @@ fn overlay(input: &MapInput<'_>, pic: &MapPicture) -> String {
             };
             format!(r#"stroke="{}" stroke-width="2""#, hex(c))
         };
-        if added.contains(id) && hull.len() >= 3 {
-            let _ = writeln!(
-                svg,
-                r#"<polygon points="{}" fill="{ADDED}" fill-opacity="0.18" stroke="none"/>"#,
-                polygon_points(pic, &hull, pad + 4.0)
+        if added.contains(id) {
+            // A halo: the outline again, wide and faint, under the outline itself.
+            outline(
+                &mut svg,
+                pic,
+                o,
+                voxel,
+                &format!(r#"stroke="{ADDED}" stroke-width="12" stroke-opacity="0.25""#),
             );
         }
-        outline(&mut svg, pic, &hull, &style, pad);
+        outline(&mut svg, pic, o, voxel, &style);
         let Some((x, y)) = label_anchor(o, voxel, pic) else {
             continue;
         };
@@ -450,7 +471,18 @@ fn overlay(input: &MapInput<'_>, pic: &MapPicture) -> String {
         );
     }
     wanted.sort_by_key(|w| w.0);
-    let mut labels = Labels { placed: Vec::new() };
+    // An arrow ends on the moved object's centroid, where its label would go: the head's box
+    // is taken first so the label moves a row instead of hiding it.
+    let mut labels = Labels {
+        placed: moved
+            .values()
+            .map(|(from, to)| {
+                let (x1, y1) = pic.to_px(from[0], from[1]);
+                let (x2, y2) = pic.to_px(to[0], to[1]);
+                arrow_head_box(x1, y1, x2, y2)
+            })
+            .collect(),
+    };
     for (_, x, y, t, colour, strike) in &wanted {
         let (x, y) = labels.place(*x, *y, t);
         label(&mut svg, x, y, t, colour, *strike);
@@ -458,6 +490,29 @@ fn overlay(input: &MapInput<'_>, pic: &MapPicture) -> String {
     legend(&mut svg, input, pic);
     svg.push_str("</svg>\n");
     svg
+}
+
+/// The pixel box of the `head` marker at the end of a 3 px wide arrow from (x1, y1) to
+/// (x2, y2): the marker is 10 x 8 units in stroke widths, its tip 1 unit past the end.
+fn arrow_head_box(x1: f64, y1: f64, x2: f64, y2: f64) -> [f64; 4] {
+    let len = (x2 - x1).hypot(y2 - y1).max(1e-9);
+    let (ux, uy) = ((x2 - x1) / len, (y2 - y1) / len);
+    let (nx, ny) = (-uy, ux);
+    let pts = [
+        (x2 + 3.0 * ux, y2 + 3.0 * uy),
+        (x2 - 27.0 * ux + 12.0 * nx, y2 - 27.0 * uy + 12.0 * ny),
+        (x2 - 27.0 * ux - 12.0 * nx, y2 - 27.0 * uy - 12.0 * ny),
+    ];
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for (x, y) in pts {
+        b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+    }
+    b
 }
 
 /// One legend row: a swatch (SVG at row height `y`) and its text.

@@ -179,10 +179,15 @@ fn grasp_straddles_a_true_small_object_and_place_lands_on_a_table() -> TestResul
             "--json",
         ]));
         let f = &out["filters"];
-        let removed: u64 = ["removed_opening", "removed_ik", "removed_collision"]
-            .iter()
-            .filter_map(|k| f[*k].as_u64())
-            .sum();
+        let removed: u64 = [
+            "removed_opening",
+            "removed_slip",
+            "removed_ik",
+            "removed_collision",
+        ]
+        .iter()
+        .filter_map(|k| f[*k].as_u64())
+        .sum();
         assert!(removed <= f["candidates"].as_u64().ok_or("candidates")?);
         if out["grasp"].is_null() {
             continue;

@@ -192,7 +192,7 @@ fn planner_picks_a_box_on_a_table_and_counts_filters() -> TestResult {
         + report.removed_closing;
     assert_eq!(removed + 1, report.tried, "{report:?}");
     assert!(
-        report.tried + report.removed_opening == report.candidates
+        report.tried + report.removed_opening + report.removed_slip == report.candidates
             || report.tried < report.candidates
     );
     // The pads straddle the box centred: its centre lies on the tool's closing axis.
@@ -287,7 +287,6 @@ fn planner_input_errors_are_typed() -> TestResult {
 }
 
 #[test]
-#[ignore = "fails: the pen is now grasped, but the cheapest top-down fit closes at 22.5 deg to its axis, not across it (top-down fits lack an antipodal check, issue 16)"]
 fn a_pen_on_a_table_is_grasped_with_the_fingertips_clear_of_the_top() -> TestResult {
     let arm = ArmModel::xarm6()?;
     let cfg = ManipulationConfig::default();

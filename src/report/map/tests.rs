@@ -106,7 +106,7 @@ fn labels_and_outlines_are_drawn() -> Result<(), ReportError> {
     let pic = render_map(&input(&map, ColourBy::Object))?;
     let svg = overlay(&input(&map, ColourBy::Object), &pic);
     assert!(svg.contains(&format!(">table #{table}</text>")), "{svg}");
-    assert!(svg.contains("<polygon"));
+    assert!(svg.contains("<path d=\"M"));
     // The label ink is dark text on the table's colour: some pixels near the centroid are
     // neither the table's colour nor white.
     let (cx, cy) = pic.to_px(0.59, 0.39);
@@ -172,6 +172,108 @@ fn a_diff_draws_arrows_strikes_and_highlights() -> Result<(), ReportError> {
     let (x, y) = pic.to_px(0.36, 0.23);
     let c = pixel(&pic.pixmap, x as u32, y as u32).unwrap_or([0; 3]);
     assert!(c[0] > 180 && c[1] < 60 && c[2] < 60, "{c:?}");
+    Ok(())
+}
+
+/// An opened cabinet: its body and the door swung out at a right angle make an L from above.
+/// The outline follows the L (seen on the door's inner edge); a convex hull would cut across
+/// the empty floor in the L's corner.
+#[test]
+fn an_opened_cabinet_is_outlined_as_an_l_not_its_hull() -> Result<(), ReportError> {
+    let mut map = ObjectMap::new(V);
+    let mut cabinet = block("cabinet", [0, 0, 0], [29, 19, 20], [150, 100, 50]);
+    let door = block("cabinet", [28, -25, 0], [29, -1, 20], [150, 100, 50]);
+    cabinet.voxels.extend(door.voxels);
+    let id = map.insert_new(cabinet);
+    let inp = input(&map, ColourBy::Object);
+    let pic = render_map(&inp)?;
+    let at = |x: f64, y: f64| {
+        let (px, py) = pic.to_px(x, y);
+        pixel(&pic.pixmap, px as u32, py as u32).unwrap_or([0; 3])
+    };
+    // The middle of the hull's diagonal, from the body's corner (-0.01, -0.01) to the door's
+    // far corner (0.55, -0.51), and the pixels around it: floor, white.
+    let (cx, cy) = pic.to_px(0.27, -0.26);
+    for dx in -3..=3 {
+        for dy in -3..=3 {
+            let c = pixel(
+                &pic.pixmap,
+                (cx + f64::from(dx)) as u32,
+                (cy + f64::from(dy)) as u32,
+            )
+            .unwrap_or([0; 3]);
+            assert_eq!(c, [255; 3], "the L's corner at ({dx}, {dy})");
+        }
+    }
+    // The door's inner edge (x = 0.55 m) is outlined in the object's darkened colour: a pixel
+    // within 3 px outside it is inked (anti-aliased, so partly), not floor.
+    let dark = (1..=3).any(|k| {
+        let c = at(0.55 - f64::from(k) / pic.px_per_m, -0.25);
+        c.iter().all(|v| *v <= 200)
+    });
+    assert!(
+        dark,
+        "no outline on the door's inner edge: {:?}",
+        at(0.545, -0.25)
+    );
+    assert!(overlay(&inp, &pic).contains(&format!("cabinet #{id}")));
+    Ok(())
+}
+
+/// A big object's label sits on its centroid, where the move arrow ends: the head must stay
+/// visible (red pixels in the middle of the head), the label moved off it.
+#[test]
+fn a_moved_objects_label_leaves_its_arrow_head_visible() -> Result<(), ReportError> {
+    let (before, table, _) = home();
+    let mut after = before.clone();
+    let shifted = block("table", [0, 25, 34], [59, 64, 36], [150, 100, 50]);
+    after.objects.insert(
+        table,
+        MapObject {
+            id: table,
+            ..shifted
+        },
+    );
+    let from = json(&before.objects[&table], table).centroid;
+    let to = json(&after.objects[&table], table).centroid;
+    let diff = GraphDiff {
+        added: vec![],
+        removed: vec![],
+        moved: vec![MovedObject {
+            id: table,
+            class: "table".into(),
+            from,
+            to,
+            distance_m: 0.5,
+        }],
+        changed_edges: vec![],
+    };
+    let inp = MapInput {
+        diff: Some(MapDiff {
+            before: &before,
+            diff: &diff,
+        }),
+        ..input(&after, ColourBy::Object)
+    };
+    let pic = render_map(&inp)?;
+    // The arrow points straight up in the picture (+y in the world). Its head is 30 px long
+    // and 24 px wide; a strip 4 px wide along its middle, from 5 to 20 px behind the end, lies
+    // inside it and must be all red, not under a label's ink or halo.
+    let (x2, y2) = pic.to_px(f64::from(to[0]), f64::from(to[1]));
+    let (x1, _) = pic.to_px(f64::from(from[0]), f64::from(from[1]));
+    assert!((x2 - x1).abs() < 1.0);
+    let mut not_red = Vec::new();
+    for dy in 5..=20 {
+        for dx in -2..=2 {
+            let (x, y) = ((x2 + f64::from(dx)) as u32, (y2 + f64::from(dy)) as u32);
+            let c = pixel(&pic.pixmap, x, y).unwrap_or([0; 3]);
+            if !(c[0] > 180 && c[1] < 80 && c[2] < 80) {
+                not_red.push((dx, dy, c));
+            }
+        }
+    }
+    assert!(not_red.is_empty(), "arrow head covered: {not_red:?}");
+    assert!(overlay(&inp, &pic).contains(&format!("table #{table} (moved)")));
     Ok(())
 }
 
