@@ -73,6 +73,12 @@ const ROW_PX: f64 = 20.0;
 const ADDED: &str = "#00a651";
 const REMOVED: &str = "#555555";
 const MOVED: &str = "#d00000";
+/// A move arrow's stroke width, pixels; its head marker's length, width and reference point
+/// (where the line ends) in stroke widths.
+const ARROW_PX: f64 = 3.0;
+const HEAD_LEN: f64 = 10.0;
+const HEAD_WIDTH: f64 = 8.0;
+const HEAD_REF_X: f64 = 9.0;
 
 fn bounds_of(maps: &[&ObjectMap], grid: Option<&NavGrid>) -> Option<[f64; 4]> {
     let mut b = [
@@ -256,9 +262,8 @@ fn outline_path(o: &MapObject, voxel: Real, pic: &MapPicture) -> String {
     d
 }
 
-/// One object's outline (see [`outline_path`]) in `style`.
-fn outline(svg: &mut String, pic: &MapPicture, o: &MapObject, voxel: Real, style: &str) {
-    let d = outline_path(o, voxel, pic);
+/// An outline's path data (from [`outline_path`]) drawn in `style`.
+fn outline(svg: &mut String, d: &str, style: &str) {
     if !d.is_empty() {
         let _ = writeln!(
             svg,
@@ -360,7 +365,11 @@ fn overlay(input: &MapInput<'_>, pic: &MapPicture) -> String {
     );
     svg.push('\n');
     svg.push_str(
-        r##"<defs><marker id="head" markerWidth="10" markerHeight="8" refX="9" refY="4" orient="auto"><polygon points="0 0, 10 4, 0 8" fill="#d00000"/></marker></defs>"##,
+        &format!(
+            r#"<defs><marker id="head" markerWidth="{HEAD_LEN}" markerHeight="{HEAD_WIDTH}" refX="{HEAD_REF_X}" refY="{}" orient="auto"><polygon points="0 0, {HEAD_LEN} {}, 0 {HEAD_WIDTH}" fill="{MOVED}"/></marker></defs>"#,
+            0.5 * HEAD_WIDTH,
+            0.5 * HEAD_WIDTH
+        ),
     );
     svg.push('\n');
     let added: BTreeSet<u32> = input
@@ -395,9 +404,7 @@ fn overlay(input: &MapInput<'_>, pic: &MapPicture) -> String {
             };
             outline(
                 &mut svg,
-                pic,
-                o,
-                d.before.voxel_size,
+                &outline_path(o, d.before.voxel_size, pic),
                 &format!(r#"stroke="{REMOVED}" stroke-width="2" stroke-dasharray="6,4""#),
             );
             if let Some((x, y)) = label_anchor(o, d.before.voxel_size, pic) {
@@ -410,9 +417,7 @@ fn overlay(input: &MapInput<'_>, pic: &MapPicture) -> String {
             if let Some(o) = d.before.objects.get(id) {
                 outline(
                     &mut svg,
-                    pic,
-                    o,
-                    d.before.voxel_size,
+                    &outline_path(o, d.before.voxel_size, pic),
                     &format!(r#"stroke="{MOVED}" stroke-width="1.5" stroke-dasharray="2,3""#),
                 );
             }
@@ -431,17 +436,16 @@ fn overlay(input: &MapInput<'_>, pic: &MapPicture) -> String {
             };
             format!(r#"stroke="{}" stroke-width="2""#, hex(c))
         };
+        let path = outline_path(o, voxel, pic);
         if added.contains(id) {
             // A halo: the outline again, wide and faint, under the outline itself.
             outline(
                 &mut svg,
-                pic,
-                o,
-                voxel,
+                &path,
                 &format!(r#"stroke="{ADDED}" stroke-width="12" stroke-opacity="0.25""#),
             );
         }
-        outline(&mut svg, pic, o, voxel, &style);
+        outline(&mut svg, &path, &style);
         let Some((x, y)) = label_anchor(o, voxel, pic) else {
             continue;
         };
@@ -463,7 +467,7 @@ fn overlay(input: &MapInput<'_>, pic: &MapPicture) -> String {
         let (x2, y2) = pic.to_px(to[0], to[1]);
         let _ = writeln!(
             svg,
-            r#"<line x1="{x1:.1}" y1="{y1:.1}" x2="{x2:.1}" y2="{y2:.1}" stroke="{MOVED}" stroke-width="3" marker-end="url(#head)"/>"#
+            r#"<line x1="{x1:.1}" y1="{y1:.1}" x2="{x2:.1}" y2="{y2:.1}" stroke="{MOVED}" stroke-width="{ARROW_PX}" marker-end="url(#head)"/>"#
         );
         let _ = writeln!(
             svg,
@@ -492,16 +496,19 @@ fn overlay(input: &MapInput<'_>, pic: &MapPicture) -> String {
     svg
 }
 
-/// The pixel box of the `head` marker at the end of a 3 px wide arrow from (x1, y1) to
-/// (x2, y2): the marker is 10 x 8 units in stroke widths, its tip 1 unit past the end.
+/// The pixel box of the `head` marker at the end of a move arrow from (x1, y1) to (x2, y2):
+/// the marker's units are the arrow's stroke widths, its tip `HEAD_LEN - HEAD_REF_X` units
+/// past the end.
 fn arrow_head_box(x1: f64, y1: f64, x2: f64, y2: f64) -> [f64; 4] {
     let len = (x2 - x1).hypot(y2 - y1).max(1e-9);
     let (ux, uy) = ((x2 - x1) / len, (y2 - y1) / len);
     let (nx, ny) = (-uy, ux);
+    let (ahead, back) = ((HEAD_LEN - HEAD_REF_X) * ARROW_PX, HEAD_REF_X * ARROW_PX);
+    let half = 0.5 * HEAD_WIDTH * ARROW_PX;
     let pts = [
-        (x2 + 3.0 * ux, y2 + 3.0 * uy),
-        (x2 - 27.0 * ux + 12.0 * nx, y2 - 27.0 * uy + 12.0 * ny),
-        (x2 - 27.0 * ux - 12.0 * nx, y2 - 27.0 * uy - 12.0 * ny),
+        (x2 + ahead * ux, y2 + ahead * uy),
+        (x2 - back * ux + half * nx, y2 - back * uy + half * ny),
+        (x2 - back * ux - half * nx, y2 - back * uy - half * ny),
     ];
     let mut b = [
         f64::INFINITY,

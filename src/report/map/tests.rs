@@ -45,6 +45,18 @@ fn input(map: &ObjectMap, colour: ColourBy) -> MapInput<'_> {
     }
 }
 
+/// `after` drawn against `before`, objects coloured.
+fn diff_input<'a>(
+    before: &'a ObjectMap,
+    diff: &'a GraphDiff,
+    after: &'a ObjectMap,
+) -> MapInput<'a> {
+    MapInput {
+        diff: Some(MapDiff { before, diff }),
+        ..input(after, ColourBy::Object)
+    }
+}
+
 fn json(o: &MapObject, id: u32) -> ObjectJson {
     let c = o
         .centroid(V)
@@ -155,13 +167,7 @@ fn a_diff_draws_arrows_strikes_and_highlights() -> Result<(), ReportError> {
         }],
         changed_edges: vec![],
     };
-    let inp = MapInput {
-        diff: Some(MapDiff {
-            before: &before,
-            diff: &diff,
-        }),
-        ..input(&after, ColourBy::Object)
-    };
+    let inp = diff_input(&before, &diff, &after);
     let pic = render_map(&inp)?;
     let svg = overlay(&inp, &pic);
     assert!(svg.contains("marker-end=\"url(#head)\""), "moved arrow");
@@ -248,13 +254,7 @@ fn a_moved_objects_label_leaves_its_arrow_head_visible() -> Result<(), ReportErr
         }],
         changed_edges: vec![],
     };
-    let inp = MapInput {
-        diff: Some(MapDiff {
-            before: &before,
-            diff: &diff,
-        }),
-        ..input(&after, ColourBy::Object)
-    };
+    let inp = diff_input(&before, &diff, &after);
     let pic = render_map(&inp)?;
     // The arrow points straight up in the picture (+y in the world). Its head is 30 px long
     // and 24 px wide; a strip 4 px wide along its middle, from 5 to 20 px behind the end, lies
