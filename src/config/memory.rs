@@ -32,6 +32,23 @@ pub struct AssociationConfig {
     /// strips 1 cm apart, each an extra chair). Two objects that were both mapped before an
     /// update never fuse this way during it. 0 turns this off.
     pub merge_touch_m: f32,
+    /// The column rule: the merge pass also fuses two objects of one class stacked one above
+    /// the other (footprints overlapping once grown by `merge_touch_m`) with at
+    /// most this much empty height between them, metres, when the keyframes saw through at
+    /// most `merge_column_max_free_share` of that gap (more than `merge_column_free_margin_m`
+    /// of free depth in front of the surface they saw), unless a keyframe showed them as two
+    /// detections at once. A chair whose back only shows its top edge (the rest too near the
+    /// lens, or behind a table top) maps as that edge and its seat, up to 0.4 m apart. Not in
+    /// the paper. 0 turns this off.
+    pub merge_column_gap_m: f32,
+    /// ... the largest share of the gap's samples some keyframe saw through ...
+    pub merge_column_max_free_share: f32,
+    /// ... a sample counts as seen through when the nearest depth of its pooled block lies
+    /// this far beyond it, metres ...
+    pub merge_column_free_margin_m: f32,
+    /// ... with each keyframe's depth pooled to blocks of this many pixels (nearest depth
+    /// kept: pooling only ever hides space), to keep about 77 KB per 640 x 480 keyframe.
+    pub merge_column_depth_pool_px: u32,
     /// Run the merge pass every this many keyframes (and once at the end of the scan).
     pub merge_every_keyframes: u32,
     /// Re-run DBSCAN denoising on every object every this many keyframes.
@@ -84,6 +101,10 @@ impl Default for AssociationConfig {
             merge_similarity: 0.8,
             merge_nested_share: 0.9,
             merge_touch_m: 0.05,
+            merge_column_gap_m: 0.45,
+            merge_column_max_free_share: 0.1,
+            merge_column_free_margin_m: 0.03,
+            merge_column_depth_pool_px: 4,
             merge_every_keyframes: 20,
             denoise_every_keyframes: 20,
             min_text_cosine: 0.65,
@@ -151,6 +172,28 @@ impl AssociationConfig {
             1.0,
         )?;
         in_range("association.merge_touch_m", self.merge_touch_m, 0.0, 0.5)?;
+        in_range(
+            "association.merge_column_gap_m",
+            self.merge_column_gap_m,
+            0.0,
+            2.0,
+        )?;
+        in_range(
+            "association.merge_column_max_free_share",
+            self.merge_column_max_free_share,
+            0.0,
+            1.0,
+        )?;
+        positive(
+            "association.merge_column_free_margin_m",
+            self.merge_column_free_margin_m,
+        )?;
+        in_range(
+            "association.merge_column_depth_pool_px",
+            self.merge_column_depth_pool_px,
+            1.0,
+            64.0,
+        )?;
         in_range(
             "association.merge_every_keyframes",
             self.merge_every_keyframes,

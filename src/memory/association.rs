@@ -1,7 +1,8 @@
 //! Association of new detections with mapped objects (paper III-B, Eq. 3-6) and the merge pass
 //! over objects that turned out to be one.
 
-use super::object::{MapObject, VoxelKey, VoxelSet, normalized_cosine};
+use super::free_space::FreeSpace;
+use super::object::{MapObject, VoxelKey, VoxelSet, key_centre, normalized_cosine};
 use crate::config::AssociationConfig;
 use crate::geometry::math::Real;
 use std::collections::BTreeMap;
@@ -246,10 +247,19 @@ pub fn merge_candidates(
             let (Some(ba), Some(bb)) = (boxes.get(a), boxes.get(b)) else {
                 continue;
             };
+            let (oa, ob) = (&objects[a], &objects[b]);
             if !boxes_overlap(ba, bb, margin) {
+                // Pieces of one object stacked in a column, with a gap no view saw into.
+                if let Some(ev) = touch
+                    && compatible(oa, ob, part_classes)
+                    && stacked_with_hidden_gap(oa, ob, (ba, bb), ev, voxel_size, cfg, part_classes)
+                {
+                    let mut sim = similarity(oa, ob, &offsets, cfg);
+                    sim.total = cfg.merge_similarity.next_up();
+                    pairs.push((*a, *b, sim));
+                }
                 continue;
             }
-            let (oa, ob) = (&objects[a], &objects[b]);
             if !compatible(oa, ob, part_classes) {
                 continue;
             }
@@ -280,7 +290,8 @@ pub fn merge_candidates(
             }
             if sim.total <= cfg.merge_similarity
                 && let Some(ev) = touch
-                && touches(oa, ob, ev, &touch_offsets)
+                && (touches(oa, ob, ev, &touch_offsets)
+                    || stacked_with_hidden_gap(oa, ob, (ba, bb), ev, voxel_size, cfg, part_classes))
             {
                 // Ranked below every pair that merges on similarity.
                 sim.total = cfg.merge_similarity.next_up();
@@ -309,13 +320,15 @@ pub fn merge_candidates(
 }
 
 /// What the merge pass knows beyond the voxels, for the contact rule
-/// (`association.merge_touch_m`).
+/// (`association.merge_touch_m`) and the column rule (`association.merge_column_gap_m`).
 #[derive(Clone, Debug, Default)]
 pub struct TouchEvidence {
     /// Pairs (lower id first) that one keyframe showed as two detections: two objects.
     pub distinct: std::collections::BTreeSet<(u32, u32)>,
     /// Objects mapped before this build (an update): two of them never fuse by contact.
     pub old: std::collections::BTreeSet<u32>,
+    /// Where this build's keyframes saw through space.
+    pub free_space: FreeSpace,
 }
 
 impl TouchEvidence {
@@ -365,6 +378,137 @@ fn touches(a: &MapObject, b: &MapObject, ev: &TouchEvidence, offsets: &[[i32; 3]
         (b, a)
     };
     count_near(&small.voxels, &large.voxels, offsets, MIN_TOUCH_VOXELS) >= MIN_TOUCH_VOXELS
+}
+
+/// Gap samples per column and columns per pair tried by the column rule: enough to see a
+/// gap a view looked through, few enough that a pair costs a few thousand projections per
+/// keyframe.
+const COLUMN_SAMPLES_Z: i32 = 16;
+const COLUMN_SAMPLES_XY: usize = 64;
+
+/// The column rule (`association.merge_column_gap_m`): two objects of one class, one above the
+/// other with overlapping footprints (grown by `merge_touch_m`), at most
+/// `merge_column_gap_m` apart, never seen as two detections at once and not both mapped before
+/// an update, are pieces of one object when the views saw through at most
+/// `merge_column_max_free_share` of the gap between them (`FreeSpace`). A chair whose back
+/// passes 15 cm from the camera's path shows only the back's top edge, too near the lens for
+/// the rest (seed 9); one pushed under a table shows its seat below the top and its back above
+/// it; a wrist view finds a leg stub below a seat the scan saw (seed 13). Space that was
+/// hidden is no evidence of two objects; space seen empty is. Parts never join this way (two
+/// handles of a chest of drawers sit in one column).
+fn stacked_with_hidden_gap(
+    a: &MapObject,
+    b: &MapObject,
+    (ba, bb): (&KeyBox, &KeyBox),
+    ev: &TouchEvidence,
+    voxel_size: Real,
+    cfg: &AssociationConfig,
+    part_classes: &[String],
+) -> bool {
+    if cfg.merge_column_gap_m <= 0.0
+        || a.class != b.class
+        || part_classes.iter().any(|c| c == &a.class)
+        || ev.free_space.is_empty()
+        || (ev.old.contains(&a.id) && ev.old.contains(&b.id))
+        || ev.distinct.contains(&(a.id.min(b.id), a.id.max(b.id)))
+    {
+        return false;
+    }
+    let ((lower, lower_box), (upper, upper_box)) = if ba.1[2] < bb.0[2] {
+        ((a, ba), (b, bb))
+    } else if bb.1[2] < ba.0[2] {
+        ((b, bb), (a, ba))
+    } else {
+        return false;
+    };
+    // Empty layers between the two boxes.
+    let (z0, z1) = (lower_box.1[2] + 1, upper_box.0[2] - 1);
+    if z1 < z0 || (z1 - z0 + 1) as Real * voxel_size > cfg.merge_column_gap_m + 1e-4 {
+        return false;
+    }
+    // The columns rise from the facing layer of the narrower piece (the back's edge over a
+    // seat, a leg stub under it), where it lies over the other one's footprint grown by
+    // merge_touch_m: beside the narrow piece, over the wide one, is open air (above a seat in
+    // front of its back).
+    let m = (cfg.merge_touch_m / voxel_size).ceil() as i32;
+    let area = |b: &KeyBox| (b.1[0] - b.0[0] + 1) as i64 * (b.1[1] - b.0[1] + 1) as i64;
+    let (narrow, face_z, wide_box) = if area(upper_box) <= area(lower_box) {
+        (upper, upper_box.0[2], lower_box)
+    } else {
+        (lower, lower_box.1[2], upper_box)
+    };
+    let face: std::collections::BTreeSet<(i32, i32)> = narrow
+        .voxels
+        .keys()
+        .filter(|k| {
+            k[2] == face_z && (0..2).all(|i| wide_box.0[i] - m <= k[i] && k[i] <= wide_box.1[i] + m)
+        })
+        .map(|k| (k[0], k[1]))
+        .collect();
+    let columns: Vec<(i32, i32)> = if face.is_empty() {
+        match offset_columns(lower_box, upper_box, voxel_size, cfg.merge_column_gap_m) {
+            Some(c) => c,
+            None => return false,
+        }
+    } else {
+        face.into_iter().collect()
+    };
+    let stride_xy = columns.len().div_ceil(COLUMN_SAMPLES_XY).max(1);
+    let stride_z = ((z1 - z0 + 1) / COLUMN_SAMPLES_Z).max(1);
+    let (mut samples, mut free) = (0usize, 0usize);
+    for (x, y) in columns.iter().step_by(stride_xy) {
+        for z in (z0..=z1).step_by(stride_z as usize) {
+            samples += 1;
+            let p = key_centre(&[*x, *y, z], voxel_size);
+            if ev.free_space.seen_free(&p, cfg.merge_column_free_margin_m) {
+                free += 1;
+            }
+        }
+    }
+    tracing::debug!(
+        lower = lower.id,
+        upper = upper.id,
+        class = %a.class,
+        samples,
+        free,
+        "column rule"
+    );
+    samples > 0 && free as Real <= cfg.merge_column_max_free_share * samples as Real
+}
+
+/// The columns between two pieces one above the other whose footprints lie side by side (a
+/// chair's back seen above the seat's hidden rear, 11 cm from the seat's front it does show:
+/// seed 115): over each horizontal axis, the boxes' overlap where they overlap, else the gap
+/// between them, at most `max_gap_m` wide. `None` when the pieces lie farther apart.
+fn offset_columns(
+    a: &KeyBox,
+    b: &KeyBox,
+    voxel_size: Real,
+    max_gap_m: Real,
+) -> Option<Vec<(i32, i32)>> {
+    let mut span = [(0, 0); 2];
+    for (i, s) in span.iter_mut().enumerate() {
+        let (lo, hi) = (a.0[i].max(b.0[i]), a.1[i].min(b.1[i]));
+        *s = if lo <= hi {
+            (lo, hi)
+        } else {
+            // Disjoint: the empty cells between them.
+            let (g0, g1) = (hi + 1, lo - 1);
+            if (g1 - g0 + 1) as Real * voxel_size > max_gap_m + 1e-4 {
+                return None;
+            }
+            (g0, g1.max(g0))
+        };
+    }
+    let per_axis = (COLUMN_SAMPLES_XY as f64).sqrt() as i32;
+    let step = |(lo, hi): (i32, i32)| ((hi - lo + 1) / per_axis).max(1) as usize;
+    let (sx, sy) = (step(span[0]), step(span[1]));
+    Some(
+        (span[0].0..=span[0].1)
+            .step_by(sx)
+            .flat_map(|x| (span[1].0..=span[1].1).step_by(sy).map(move |y| (x, y)))
+            .collect(),
+    )
 }
 
 /// The share of `object`'s voxels inside `bounds` grown by one voxel.
@@ -627,6 +771,122 @@ mod tests {
             ..cfg.clone()
         };
         assert!(merged(&touching, &off, &none).is_empty());
+    }
+
+    /// A chair's seat (30 x 30 x 5 voxels) and its back's top edge 25 cm above it, over its
+    /// footprint, with a camera 1 m in front of them looking across the gap. When the view's
+    /// nearest surface lies in front of the gap (hidden) they are one chair; when it looked
+    /// through the gap at a wall behind (seen empty), two. Without keyframes, seen apart by one
+    /// keyframe, both mapped before an update, too far apart up or across, a part class, or with
+    /// the rule off, they stay two.
+    #[test]
+    fn pieces_stacked_over_a_gap_no_view_saw_into_merge() {
+        use crate::geometry::camera::Pinhole;
+        use crate::geometry::image::DepthImage;
+        use crate::geometry::math::{Iso3, Point3, UnitQuat, Vec3};
+        let cfg = AssociationConfig::default();
+        let piece =
+            |id: u32, x: std::ops::Range<i32>, y: std::ops::Range<i32>, z: std::ops::Range<i32>| {
+                let keys: Vec<VoxelKey> = x
+                    .flat_map(|x| {
+                        let (y, z) = (y.clone(), z.clone());
+                        y.flat_map(move |y| z.clone().map(move |z| [x, y, z]))
+                    })
+                    .collect();
+                let mut o = obj(keys, vec![1.0, 0.0]);
+                o.id = id;
+                o.class = "chair".into();
+                o
+            };
+        let seat = || piece(1, 0..30, 0..30, 0..5);
+        let chair = |back: MapObject| BTreeMap::from([(1, seat()), (2, back)]);
+        let edge = || piece(2, 0..30, 27..30, 30..33);
+        // Optical z along map +y, optical x along map +x, optical y down.
+        let rot = UnitQuat::face_towards(&Vec3::new(0.0, 1.0, 0.0), &Vec3::new(0.0, 0.0, -1.0));
+        let camera_pose = Iso3::from_parts(Vec3::new(0.15, -1.0, 0.17).into(), rot);
+        let camera = Pinhole {
+            fx: 100.0,
+            fy: 100.0,
+            cx: 39.5,
+            cy: 29.5,
+            width: 80,
+            height: 60,
+        };
+        // The pose is what the test says: the gap's middle lies 1.285 m ahead, in the image.
+        let gap_mid = camera_pose
+            .inverse()
+            .transform_point(&Point3::new(0.15, 0.285, 0.17));
+        assert!((gap_mid.coords - Vec3::new(0.0, 0.0, 1.285)).norm() < 1e-4);
+        let view_of_plane_at = |depth_m: Real| {
+            let mut fs = FreeSpace::new(cfg.merge_column_depth_pool_px, 0.1, 6.0);
+            let mut d = DepthImage::new(80, 60);
+            d.data.iter_mut().for_each(|z| *z = depth_m);
+            fs.add(&camera, &camera_pose, &d);
+            fs
+        };
+        let hidden = TouchEvidence {
+            free_space: view_of_plane_at(0.95),
+            ..Default::default()
+        };
+        let seen_empty = TouchEvidence {
+            free_space: view_of_plane_at(3.0),
+            ..Default::default()
+        };
+        let merged = |objects: &BTreeMap<u32, MapObject>,
+                      cfg: &AssociationConfig,
+                      ev: &TouchEvidence,
+                      parts: &[String]| {
+            let boxes: BTreeMap<u32, KeyBox> = objects
+                .iter()
+                .filter_map(|(id, o)| o.key_bounds().map(|b| (*id, b)))
+                .collect();
+            merge_candidates(objects, &boxes, 0.01, cfg, None, parts, Some(ev))
+                .iter()
+                .map(|p| (p.0, p.1))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(merged(&chair(edge()), &cfg, &hidden, &[]), vec![(1, 2)]);
+        assert!(merged(&chair(edge()), &cfg, &seen_empty, &[]).is_empty());
+        assert!(merged(&chair(edge()), &cfg, &TouchEvidence::default(), &[]).is_empty());
+        let mut apart = TouchEvidence {
+            free_space: view_of_plane_at(0.95),
+            ..Default::default()
+        };
+        apart.seen_apart(1, 2);
+        assert!(merged(&chair(edge()), &cfg, &apart, &[]).is_empty());
+        let both_old = TouchEvidence {
+            old: [1, 2].into(),
+            free_space: view_of_plane_at(0.95),
+            ..Default::default()
+        };
+        assert!(merged(&chair(edge()), &cfg, &both_old, &[]).is_empty());
+        // 0.55 m of gap, over the 0.45 m bound.
+        let high = chair(piece(2, 0..30, 27..30, 60..63));
+        assert!(merged(&high, &cfg, &hidden, &[]).is_empty());
+        // Half a metre to the side of the seat, beyond merge_column_gap_m: not one object.
+        let beside = chair(piece(2, 80..110, 27..30, 30..33));
+        assert!(merged(&beside, &cfg, &hidden, &[]).is_empty());
+        // A leg stub under the seat (the nested piece is the lower one) joins it too.
+        let leg = BTreeMap::from([
+            (1, piece(1, 0..30, 0..30, 20..25)),
+            (2, piece(2, 26..30, 26..30, 0..10)),
+        ]);
+        assert_eq!(merged(&leg, &cfg, &hidden, &[]), vec![(1, 2)]);
+        assert!(merged(&leg, &cfg, &seen_empty, &[]).is_empty());
+        // A back beside the seat's front part (the seat's rear, under the back, hidden): the
+        // gap runs 7 cm across and 5 cm up.
+        let offset = BTreeMap::from([
+            (1, piece(1, 0..30, 11..30, 0..5)),
+            (2, piece(2, 0..30, 0..4, 10..33)),
+        ]);
+        assert_eq!(merged(&offset, &cfg, &hidden, &[]), vec![(1, 2)]);
+        assert!(merged(&offset, &cfg, &seen_empty, &[]).is_empty());
+        assert!(merged(&chair(edge()), &cfg, &hidden, &["chair".to_string()]).is_empty());
+        let off = AssociationConfig {
+            merge_column_gap_m: 0.0,
+            ..cfg.clone()
+        };
+        assert!(merged(&chair(edge()), &off, &hidden, &[]).is_empty());
     }
 
     /// What was known of an absorbed object holds for the one that took it in.

@@ -4,6 +4,7 @@
 //! passes run periodically and once at the end.
 
 use super::association::{KeyBox, TouchEvidence, associate};
+use super::free_space::FreeSpace;
 use super::map::{FilterCounts, ObjectMap};
 use super::object::{MapObject, Voxel, VoxelSet};
 use crate::config::Config;
@@ -104,7 +105,10 @@ impl<'c> MapBuilder<'c> {
             protected: Default::default(),
             touched: Default::default(),
             dirty: Default::default(),
-            touch: TouchEvidence::default(),
+            touch: TouchEvidence {
+                free_space: free_space(config),
+                ..Default::default()
+            },
         }
     }
 
@@ -119,6 +123,7 @@ impl<'c> MapBuilder<'c> {
             min_detections: config.update.min_detections,
             touch: TouchEvidence {
                 old: protected.clone(),
+                free_space: free_space(config),
                 ..Default::default()
             },
             protected,
@@ -144,6 +149,11 @@ impl<'c> MapBuilder<'c> {
 
     /// Integrates one keyframe.
     pub fn integrate(&mut self, frame: &KeyframeInput<'_>) -> Result<(), MappingError> {
+        if self.config.association.merge_column_gap_m > 0.0 {
+            self.touch
+                .free_space
+                .add(frame.camera, &frame.map_from_camera, frame.depth);
+        }
         let mut candidates = Vec::new();
         for det in frame.detections {
             if self
@@ -316,6 +326,15 @@ impl<'c> MapBuilder<'c> {
             touched: self.touched,
         })
     }
+}
+
+/// The builder's record of where its keyframes saw through space (the column rule).
+fn free_space(config: &Config) -> FreeSpace {
+    FreeSpace::new(
+        config.association.merge_column_depth_pool_px,
+        config.camera.depth_min_m,
+        config.camera.depth_max_m,
+    )
 }
 
 enum Candidate {

@@ -7,6 +7,7 @@ pub mod articulation;
 pub mod association;
 pub mod floor;
 pub mod footprint;
+pub mod free_space;
 pub mod graph_json;
 pub mod map;
 pub mod mapping;
