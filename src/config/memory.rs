@@ -32,14 +32,13 @@ pub struct AssociationConfig {
     /// strips 1 cm apart, each an extra chair). Two objects that were both mapped before an
     /// update never fuse this way during it. 0 turns this off.
     pub merge_touch_m: f32,
-    /// The column rule: the merge pass also fuses two objects of one class stacked one above
-    /// the other (footprints overlapping once grown by `merge_touch_m`) with at
-    /// most this much empty height between them, metres, when the keyframes saw through at
-    /// most `merge_column_max_free_share` of that gap (more than `merge_column_free_margin_m`
-    /// of free depth in front of the surface they saw), unless a keyframe showed them as two
-    /// detections at once. A chair whose back only shows its top edge (the rest too near the
-    /// lens, or behind a table top) maps as that edge and its seat, up to 0.4 m apart. Not in
-    /// the paper. 0 turns this off.
+    /// The column rule: the merge pass also fuses two objects of one class one above the
+    /// other, at most this far apart up and across, metres, when the keyframes saw through at
+    /// most `merge_column_max_free_share` of the gap between them (more than
+    /// `merge_column_free_margin_m` of free depth in front of the surface they saw), unless a
+    /// keyframe showed them as two detections at once or both were mapped before an update. A
+    /// chair whose back shows only its top edge maps as that edge and its seat, up to 0.4 m
+    /// apart. Not in the paper. 0 turns this off.
     pub merge_column_gap_m: f32,
     /// ... the largest share of the gap's samples some keyframe saw through ...
     pub merge_column_max_free_share: f32,

@@ -387,13 +387,12 @@ const COLUMN_SAMPLES_Z: i32 = 16;
 const COLUMN_SAMPLES_XY: usize = 64;
 
 /// The column rule (`association.merge_column_gap_m`): two objects of one class, one above the
-/// other with overlapping footprints (grown by `merge_touch_m`), at most
-/// `merge_column_gap_m` apart, never seen as two detections at once and not both mapped before
-/// an update, are pieces of one object when the views saw through at most
-/// `merge_column_max_free_share` of the gap between them (`FreeSpace`). A chair whose back
-/// passes 15 cm from the camera's path shows only the back's top edge, too near the lens for
-/// the rest (seed 9); one pushed under a table shows its seat below the top and its back above
-/// it; a wrist view finds a leg stub below a seat the scan saw (seed 13). Space that was
+/// other, at most `merge_column_gap_m` apart up and across, never seen as two detections at
+/// once and not both mapped before an update, are pieces of one object when the views saw
+/// through at most `merge_column_max_free_share` of the gap between them (`FreeSpace`). A
+/// chair whose back passes 15 cm from the camera's path shows the views only its top edge, the
+/// rest never in a keyframe (seed 9); one shows its back 11 cm beside the part of its seat that shows
+/// (seed 115); a wrist view finds a leg stub below a seat the scan saw (seed 13). Space that was
 /// hidden is no evidence of two objects; space seen empty is. Parts never join this way (two
 /// handles of a chest of drawers sit in one column).
 fn stacked_with_hidden_gap(
