@@ -317,6 +317,11 @@ pub struct EvalArgs {
     /// with a parent in the true graph as "<class> on/in the <parent class>" (own table).
     #[arg(long)]
     pub locate: bool,
+    /// Measure long-term tasks instead (issue 17, Table II): per home, after each change
+    /// level a two-clause task ("put the X on the Y, then put the Z on the W") carried out by
+    /// the daemon's loop on the simulated robot, judged from the simulator's truth.
+    #[arg(long, conflicts_with_all = ["grasp", "locate"])]
+    pub tasks: bool,
 }
 
 #[derive(Args, Debug)]

@@ -4,13 +4,14 @@
 //! Modules mirror the pipeline of `DESIGN.md`: pure algorithm cores (`geometry`, `memory`,
 //! `navigation`, `manipulation`, `planning::grounding`)
 //! and adapters at the edge (`bag`, `ros`, `robot` (hardware behind traits), `perception` backends, `store`, `sim`). Frames
-//! enter through `input`; `jobs` holds the work of each CLI command, `eval` the evaluation
-//! harness and `report` the pictures of a memory for people. The binary (`main.rs`) only parses the command line and calls into `jobs`.
+//! enter through `input`; `jobs` holds the work of each CLI command, `executive` the daemon's task
+//! loop, `eval` the evaluation harness and `report` the pictures of a memory for people. The binary (`main.rs`) only parses the command line and calls into `jobs`.
 
 pub mod bag;
 pub mod bench;
 pub mod config;
 pub mod eval;
+pub mod executive;
 pub mod geometry;
 pub mod input;
 pub mod jobs;

@@ -236,6 +236,13 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 json_out: args.json_out.clone(),
                 jobs: args.jobs as usize,
             };
+            if args.tasks {
+                return emit(
+                    dovsg::eval::tasks::evaluate_tasks(&config()?, &opts),
+                    false,
+                    "eval --tasks",
+                );
+            }
             if args.locate {
                 return emit(
                     dovsg::eval::locate::evaluate_locate(&config()?, &opts),

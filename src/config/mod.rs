@@ -7,6 +7,7 @@
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+mod executive;
 mod geometry;
 mod io;
 mod manipulation;
@@ -16,6 +17,7 @@ mod perception;
 mod planning;
 mod sim;
 
+pub use executive::*;
 pub use geometry::*;
 pub use io::*;
 pub use manipulation::*;
@@ -152,6 +154,7 @@ pub struct Config {
     pub planning: PlanningConfig,
     pub navigation: NavigationConfig,
     pub manipulation: ManipulationConfig,
+    pub executive: ExecutiveConfig,
 }
 
 impl Config {
@@ -211,6 +214,7 @@ impl Config {
         self.planning.validate()?;
         self.navigation.validate()?;
         self.manipulation.validate()?;
+        self.executive.validate()?;
         Ok(())
     }
 }

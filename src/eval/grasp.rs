@@ -7,7 +7,7 @@
 use crate::bag::Compression;
 use crate::config::Config;
 use crate::eval::score::{MATCH_DISTANCE_M, Truth, match_objects, ratio};
-use crate::geometry::math::{Iso3, Iso3d, Real, iso_to_f32};
+use crate::geometry::math::Real;
 use crate::jobs::build::{BuildOptions, build_map};
 use crate::jobs::grasp::{
     GraspFilters, MemoryVoxels, base_beside, filters_of, map_from_link_base, plan_grasp_of,
@@ -15,26 +15,14 @@ use crate::jobs::grasp::{
 };
 use crate::jobs::synth::{SynthOptions, synth};
 use crate::jobs::{JobError, Report};
-use crate::manipulation::{ArmModel, Frame, Grasp, GraspKind, Joints};
+use crate::manipulation::{ArmModel, GraspKind};
 use crate::memory::graph_json::SceneGraphJson;
+use crate::robot::sim_gripper::{CloseOutcome, TrueWorld, simulate_close};
 use crate::sim::NoiseSelection;
 use crate::sim::scene::{ObjectKind, Scene};
 use crate::store::Store;
-use parry3d::shape::{Capsule, SharedShape};
 use serde::Serialize;
 use std::path::PathBuf;
-
-/// Drive-angle steps from open to closed in the closing simulation.
-const CLOSE_STEPS: usize = 200;
-/// When the first finger touches, the other must be within this of the object, metres (the
-/// object is pushed at most this far as the fingers centre it).
-pub const OTHER_FINGER_TOLERANCE_M: Real = 0.01;
-/// The open gripper may reach this far into the target's true surface, metres, and still count
-/// as straddling it (a pad brushing the surface within a millimetre is a touch, not a push).
-pub const SURFACE_TOLERANCE_M: Real = 0.001;
-/// Parts farther than this from the tool point cannot meet the gripper's moving links while
-/// it closes, metres (the fingers reach 0.1 m from it; a broad phase for the sweep).
-const SWEEP_RADIUS_M: Real = 0.3;
 
 /// What `eval --grasp` runs.
 #[derive(Clone, Debug)]
@@ -46,6 +34,18 @@ pub struct GraspEvalOptions {
     pub frames: Option<u32>,
     pub quiet: bool,
     pub json_out: Option<PathBuf>,
+}
+
+impl From<CloseOutcome> for Outcome {
+    fn from(c: CloseOutcome) -> Self {
+        match c {
+            CloseOutcome::Closes => Outcome::Closes,
+            CloseOutcome::OpenContact => Outcome::OpenContact,
+            CloseOutcome::ClosesOnNothing => Outcome::ClosesOnNothing,
+            CloseOutcome::OneFinger => Outcome::OneFinger,
+            CloseOutcome::ClosedContact => Outcome::ClosedContact,
+        }
+    }
 }
 
 /// What happened to one true small object.
@@ -137,206 +137,6 @@ pub struct GraspEvalReport {
     pub fitting_closes_share: Real,
     /// Mapped objects by failure category (see [`category`]), sorted by name.
     pub failures: Vec<(String, usize)>,
-}
-
-/// The true geometry: every part of every object as a parry shape in `map`.
-struct TrueWorld {
-    parts: Vec<(u32, Iso3, SharedShape)>,
-}
-
-impl TrueWorld {
-    fn new(scene: &Scene) -> Self {
-        let mut parts = Vec::new();
-        for o in &scene.objects {
-            for (map_from_part, part) in o.part_poses() {
-                parts.push((
-                    o.id,
-                    map_from_part * part.shape.parry_from_part(),
-                    part.shape.to_parry().shared(),
-                ));
-            }
-        }
-        Self { parts }
-    }
-
-    /// The first object (id order of the parts) other than `except` that `shape` at `pose`
-    /// touches.
-    fn touches_other(&self, pose: &Iso3, shape: &Capsule, except: u32) -> Option<u32> {
-        self.parts
-            .iter()
-            .filter(|(id, _, _)| *id != except)
-            .find(|(_, iso, s)| {
-                parry3d::query::intersection_test(pose, shape, iso, s.as_ref()).unwrap_or(true)
-            })
-            .map(|(id, _, _)| *id)
-    }
-
-    /// Whether `shape` at `pose` reaches deeper than `tolerance` into object `id`.
-    fn penetrates(&self, pose: &Iso3, shape: &Capsule, id: u32, tolerance: Real) -> bool {
-        self.parts
-            .iter()
-            .filter(|(i, _, _)| *i == id)
-            .any(|(_, iso, s)| {
-                match parry3d::query::contact(pose, shape, iso, s.as_ref(), 0.0) {
-                    Ok(Some(c)) => c.dist < -tolerance,
-                    Ok(None) => false,
-                    // An unsupported pair cannot be judged free.
-                    Err(_) => true,
-                }
-            })
-    }
-
-    /// The narrowest horizontal width of object `id`'s largest part (by volume: a banana's
-    /// half, a mug's body, not its handle or an apple's stem), metres: the least, over closing
-    /// directions in the horizontal plane (every degree of half a turn), of its extent along
-    /// that direction (support function of the true part). A parallel gripper above a support
-    /// closes roughly horizontally, so a body wider than the opening in every such direction
-    /// cannot be grasped. `None` when the part has no support function.
-    fn min_horizontal_width(&self, id: u32) -> Option<Real> {
-        let parts: Vec<&(u32, Iso3, SharedShape)> = self
-            .parts
-            .iter()
-            .filter(|(i, _, _)| *i == id)
-            .max_by(|a, b| {
-                a.2.mass_properties(1.0)
-                    .mass()
-                    .total_cmp(&b.2.mass_properties(1.0).mass())
-            })
-            .into_iter()
-            .collect();
-        if parts.is_empty() {
-            return None;
-        }
-        let mut best = Real::INFINITY;
-        for deg in 0..180 {
-            let a = (deg as Real).to_radians();
-            let d = nalgebra::Vector3::new(a.cos(), a.sin(), 0.0);
-            let (mut hi, mut lo) = (Real::NEG_INFINITY, Real::INFINITY);
-            for (_, iso, shape) in &parts {
-                let sm = shape.as_support_map()?;
-                hi = hi.max(sm.support_point(iso, &d).coords.dot(&d));
-                lo = lo.min(sm.support_point(iso, &-d).coords.dot(&d));
-            }
-            best = best.min(hi - lo);
-        }
-        Some(best)
-    }
-
-    /// The parts within `radius` of `centre` (their bounding spheres), as a smaller world.
-    fn near(&self, centre: &nalgebra::Point3<Real>, radius: Real) -> TrueWorld {
-        let parts = self
-            .parts
-            .iter()
-            .filter(|(_, iso, s)| {
-                let b = s.compute_bounding_sphere(iso);
-                nalgebra::distance(b.center(), centre) <= b.radius() + radius
-            })
-            .cloned()
-            .collect();
-        TrueWorld { parts }
-    }
-
-    /// Distance from `shape` at `pose` to object `id` (0 when touching).
-    fn distance_to(&self, pose: &Iso3, shape: &Capsule, id: u32) -> Real {
-        self.parts
-            .iter()
-            .filter(|(i, _, _)| *i == id)
-            .map(|(_, iso, s)| {
-                parry3d::query::distance(pose, shape, iso, s.as_ref()).unwrap_or(0.0)
-            })
-            .fold(Real::INFINITY, Real::min)
-    }
-}
-
-/// The arm's capsules (no padding: the physical links) in `map` at `q`, gripper `g`.
-fn capsules_in_map(
-    arm: &ArmModel,
-    q: &Joints,
-    g: f64,
-    map_from_base: &Iso3d,
-) -> Vec<(usize, Iso3, Capsule)> {
-    let poses = arm.link_poses(q, g);
-    arm.capsules()
-        .iter()
-        .map(|c| {
-            let pose = iso_to_f32(&(map_from_base * poses[c.link]));
-            let cap = Capsule::new(
-                c.a.coords.cast::<Real>().into(),
-                c.b.coords.cast::<Real>().into(),
-                c.radius as Real,
-            );
-            (c.link, pose, cap)
-        })
-        .collect()
-}
-
-/// Closes the gripper at `grasp` on the true object `target` and judges it.
-fn simulate_close(
-    arm: &ArmModel,
-    world: &TrueWorld,
-    grasp: &Grasp,
-    map_from_base: &Iso3d,
-    target: u32,
-) -> (Outcome, Option<u32>, Option<usize>) {
-    let fingers = [
-        arm.link_index("left_finger"),
-        arm.link_index("right_finger"),
-    ];
-    let is_finger = |link: usize| fingers.contains(&Some(link));
-    let (g_open, g_closed) = arm.gripper_limits();
-    let open = capsules_in_map(arm, &grasp.joints, g_open, map_from_base);
-    for (l, pose, cap) in &open {
-        // Open, nothing else may be touched, and the object only within the surface tolerance
-        // (the fingers straddle it).
-        if let Some(id) = world.touches_other(pose, cap, target) {
-            return (Outcome::OpenContact, Some(id), Some(*l));
-        }
-        if world.penetrates(pose, cap, target, SURFACE_TOLERANCE_M) {
-            return (Outcome::OpenContact, Some(target), Some(*l));
-        }
-    }
-    // Only the gripper's links move while it closes; they stay near the tool point.
-    let tcp = iso_to_f32(&(map_from_base * arm.fk(&grasp.joints, Frame::Tcp)));
-    let near = world.near(&tcp.translation.vector.into(), SWEEP_RADIUS_M);
-    let moving: Vec<bool> = {
-        let still = arm.link_poses(&grasp.joints, g_open);
-        let shut = arm.link_poses(&grasp.joints, g_closed);
-        (0..still.len())
-            .map(|l| {
-                (still[l].translation.vector - shut[l].translation.vector).norm() > 1e-9
-                    || still[l].rotation.angle_to(&shut[l].rotation) > 1e-9
-            })
-            .collect()
-    };
-    for k in 1..=CLOSE_STEPS {
-        let g = g_open + (g_closed - g_open) * k as f64 / CLOSE_STEPS as f64;
-        let caps = capsules_in_map(arm, &grasp.joints, g, map_from_base);
-        for (l, pose, cap) in &caps {
-            if moving[*l]
-                && let Some(id) = near.touches_other(pose, cap, target)
-            {
-                return (Outcome::ClosedContact, Some(id), Some(*l));
-            }
-        }
-        let d: Vec<Real> = caps
-            .iter()
-            .filter(|(l, _, _)| is_finger(*l))
-            .map(|(_, pose, cap)| near.distance_to(pose, cap, target))
-            .collect();
-        if !d.iter().any(|&x| x <= 0.0) {
-            continue;
-        }
-        if d.len() != 2 || d.iter().any(|&x| x > OTHER_FINGER_TOLERANCE_M) {
-            return (Outcome::OneFinger, None, None);
-        }
-        for (l, pose, cap) in &caps {
-            if let Some(id) = world.touches_other(pose, cap, target) {
-                return (Outcome::ClosedContact, Some(id), Some(*l));
-            }
-        }
-        return (Outcome::Closes, None, None);
-    }
-    (Outcome::ClosesOnNothing, None, None)
 }
 
 /// The filter that removed most candidates of a failed plan.
@@ -491,7 +291,8 @@ pub fn evaluate_grasp_seed(
             objects.push(r);
             continue;
         };
-        let (outcome, touched, link) = simulate_close(&arm, &world, &g, &map_from_base, o.id);
+        let closed = simulate_close(&arm, &world, &g.joints, &map_from_base, o.id);
+        let (outcome, touched, link) = (Outcome::from(closed.outcome), closed.touched, closed.link);
         r.outcome = outcome;
         r.touched = touched;
         r.touching_link = link.map(|l| arm.link_name(l).to_string());

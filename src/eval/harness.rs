@@ -175,7 +175,7 @@ fn memory_object_ids(memory: &Path) -> Result<BTreeSet<u32>, JobError> {
     Ok(map.objects.keys().copied().collect())
 }
 
-fn noise_name(n: &NoiseSelection) -> String {
+pub fn noise_name(n: &NoiseSelection) -> String {
     let mut parts = Vec::new();
     if n.depth {
         parts.push("depth");

@@ -8,7 +8,7 @@ use super::arm::pose_text;
 use super::{JobError, Report};
 use crate::config::Config;
 use crate::geometry::GeometryError;
-use crate::geometry::math::{Iso3d, Point3, Real, UnitQuatd, Vec3d};
+use crate::geometry::math::{Iso3d, Point3, Real};
 use crate::geometry::normals::estimate_normals;
 use crate::manipulation::grasp::gripper_for_width;
 use crate::manipulation::{
@@ -203,14 +203,10 @@ impl MemoryVoxels {
 /// The arm's `link_base` in `map` for a base pose: `arm_base_offset_m` ahead of the base
 /// centre, `arm_mount_height_m` above the floor, axes along the base's.
 pub fn map_from_link_base(base: &Pose2, config: &Config) -> Iso3d {
-    let off = config.navigation.arm_base_offset_m;
-    Iso3d::from_parts(
-        nalgebra::Translation3::new(
-            base.x + off * base.yaw.cos(),
-            base.y + off * base.yaw.sin(),
-            config.manipulation.arm_mount_height_m,
-        ),
-        UnitQuatd::from_axis_angle(&Vec3d::z_axis(), base.yaw),
+    crate::robot::map_from_link_base(
+        base,
+        config.navigation.arm_base_offset_m,
+        config.manipulation.arm_mount_height_m,
     )
 }
 
@@ -263,6 +259,19 @@ pub fn plan_grasp_of(
     id: u32,
     map_from_base: &Iso3d,
 ) -> Result<GraspReport, GraspJobError> {
+    plan_grasp_accepting(config, arm, mem, id, map_from_base, &mut |_| true)
+}
+
+/// [`plan_grasp_of`], keeping only a grasp `accept` takes (see
+/// [`GraspPlanner::plan_accepting`]).
+pub fn plan_grasp_accepting(
+    config: &Config,
+    arm: &ArmModel,
+    mem: &MemoryVoxels,
+    id: u32,
+    map_from_base: &Iso3d,
+    accept: &mut dyn FnMut(&crate::manipulation::Grasp) -> bool,
+) -> Result<GraspReport, GraspJobError> {
     let range = mem.range_of(id).unwrap_or(0..0);
     let points = &mem.points[range];
     let normals = estimate_normals(points, &config.normals)
@@ -282,7 +291,7 @@ pub fn plan_grasp_of(
         normals: &normals,
         voxel_size_m: mem.voxel_size_m,
     };
-    Ok(planner.plan(&object, &obstacles, map_from_base, &[])?)
+    Ok(planner.plan_accepting(&object, &obstacles, map_from_base, &[], accept)?)
 }
 
 /// An object as the reports name it.
@@ -693,6 +702,8 @@ impl Report for PlaceOutput {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    use crate::geometry::math::Vec3d;
 
     #[test]
     fn phrases_name_classes_and_the_mount_is_ahead_of_the_base() {

@@ -11,10 +11,6 @@ use crate::input::image::{depth_to_msg_mm, mask_to_msg, rgb_to_msg};
 use crate::msg::builtin_interfaces::Time;
 use crate::msg::std_msgs::Header;
 use crate::msg::tf2_msgs::TFMessage;
-use crate::msg::vision_msgs::{
-    BoundingBox2D, Detection2D, Detection2DArray, ObjectHypothesis, ObjectHypothesisWithPose,
-    Point2D, Pose2D,
-};
 use crate::sim::SimError;
 use crate::sim::noise::NoiseSelection;
 use crate::sim::record::{Frame, FrameSource, Plan, plan};
@@ -147,38 +143,7 @@ impl<'c> FrameBagWriter<'c> {
             &depth_to_msg_mm(&frame.depth, header.clone()),
             stamp,
         )?;
-        let detections = Detection2DArray {
-            header: header.clone(),
-            detections: frame
-                .detections
-                .iter()
-                .map(|d| {
-                    let (c, s) = d.bbox.center_size();
-                    Detection2D {
-                        header: header.clone(),
-                        results: vec![ObjectHypothesisWithPose {
-                            hypothesis: ObjectHypothesis {
-                                class_id: d.class_name.clone(),
-                                score: d.score as f64,
-                            },
-                            ..Default::default()
-                        }],
-                        bbox: BoundingBox2D {
-                            center: Pose2D {
-                                position: Point2D {
-                                    x: c[0] as f64,
-                                    y: c[1] as f64,
-                                },
-                                theta: 0.0,
-                            },
-                            size_x: s[0] as f64,
-                            size_y: s[1] as f64,
-                        },
-                        id: d.id.to_string(),
-                    }
-                })
-                .collect(),
-        };
+        let detections = crate::sim::labels::detection_array(&frame.detections, &header);
         self.writer.write(&t.detections, &detections, stamp)?;
         self.writer.write(
             &t.detection_masks,

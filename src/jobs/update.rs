@@ -119,7 +119,6 @@ pub fn update_memory(config: &Config, opts: &UpdateOptions) -> Result<UpdateSumm
     let bar = progress_bar(count, "observing", opts.quiet);
     let (mut labels, mut filters) = (LabelCounts::default(), FilterTotals::default());
     let mut posed = Vec::new();
-    let mut last_stamp = 0;
     let mut frames = BagFrames::new(&reader, config)?;
     for frame in frames.by_ref() {
         let frame = frame?;
@@ -127,7 +126,6 @@ pub fn update_memory(config: &Config, opts: &UpdateOptions) -> Result<UpdateSumm
         let detections = times.time("perception", || {
             perceive(&frame, &models, config, &mut labels, &mut filters)
         })?;
-        last_stamp = frame.stamp_ns;
         let map_from_camera = pose_in_map(&map, &frame);
         posed.push(PosedFrame {
             frame,
@@ -143,6 +141,65 @@ pub fn update_memory(config: &Config, opts: &UpdateOptions) -> Result<UpdateSumm
             reason: NothingToBuild::NoFrames { skipped },
         });
     }
+    let extra = serde_json::json!({
+        "bag": opts.bag.display().to_string(),
+        "labels": &labels,
+        "filters": &filters,
+        "frames_lost": memory_folder::frames_lost(recovered.as_ref()),
+        "recovered": &recovered,
+    });
+    let committed = commit_frames(
+        config,
+        &mut store,
+        &opts.memory,
+        (from_version, &map, &graph),
+        &posed,
+        &opts.bag.display().to_string(),
+        extra,
+        opts.force,
+        &mut times,
+    )?;
+    let (version, report) = (committed.version, committed.report);
+    if let Some(r) = &recovered {
+        memory_folder::warn_recovered(&opts.bag, r, posed.len());
+    }
+    Ok(UpdateSummary {
+        memory: opts.memory.display().to_string(),
+        from_version,
+        version,
+        update: report,
+        labels,
+        filters,
+        stage_seconds: times,
+        recovered,
+    })
+}
+
+/// What one committed update made.
+pub struct Committed {
+    pub version: u32,
+    pub report: UpdateReport,
+    pub map: ObjectMap,
+    pub graph: crate::memory::scene_graph::SceneGraph,
+}
+
+/// Applies posed frames to the memory version `from` (its map and graph) and commits the
+/// result as a new version in one transaction; publishes the new scene graph beside the store.
+/// `source` names where the frames came from (a bag, or the robot's wrist views), `extra` goes
+/// into the version's summary. Shared by `map update` and the daemon's observations.
+#[allow(clippy::too_many_arguments)]
+pub fn commit_frames(
+    config: &Config,
+    store: &mut Store,
+    memory: &std::path::Path,
+    from: (u32, &ObjectMap, &crate::memory::scene_graph::SceneGraph),
+    posed: &[PosedFrame],
+    source: &str,
+    extra: serde_json::Value,
+    force: bool,
+    times: &mut StageTimes,
+) -> Result<Committed, JobError> {
+    let (from_version, map, graph) = from;
     let inputs: Vec<KeyframeInput<'_>> = posed
         .iter()
         .map(|p| KeyframeInput {
@@ -154,47 +211,37 @@ pub fn update_memory(config: &Config, opts: &UpdateOptions) -> Result<UpdateSumm
             detections: &p.detections,
         })
         .collect();
-    let (next, next_graph, report) = times.time("update", || {
-        update_map(&map, &graph, &inputs, config, opts.force)
-    })?;
-    let summary = serde_json::json!({
-        "bag": opts.bag.display().to_string(),
+    let last_stamp = posed.iter().map(|p| p.frame.stamp_ns).max().unwrap_or(0);
+    let (next, next_graph, report) =
+        times.time("update", || update_map(map, graph, &inputs, config, force))?;
+    let mut summary = serde_json::json!({
         "from_version": from_version,
         "update": &report,
-        "labels": &labels,
-        "filters": &filters,
         "frames": posed.len(),
-        "frames_lost": memory_folder::frames_lost(recovered.as_ref()),
-        "recovered": &recovered,
         "forced": report.forced.is_some(),
-    })
-    .to_string();
+    });
+    if let (Some(s), serde_json::Value::Object(e)) = (summary.as_object_mut(), extra) {
+        s.extend(e);
+    }
     let version = times.time("store", || {
         store.commit(
             VersionKind::Update,
             Some(from_version),
             &next,
             &next_graph,
-            &opts.bag.display().to_string(),
+            source,
             last_stamp,
-            &summary,
+            &summary.to_string(),
         )
     })?;
-    if let Some(r) = &recovered {
-        memory_folder::warn_recovered(&opts.bag, r, posed.len());
-    }
     memory_folder::publish_scene_graph(
-        &opts.memory,
+        memory,
         &SceneGraphJson::new(version, last_stamp, &next, &next_graph),
     );
-    Ok(UpdateSummary {
-        memory: opts.memory.display().to_string(),
-        from_version,
+    Ok(Committed {
         version,
-        update: report,
-        labels,
-        filters,
-        stage_seconds: times,
-        recovered,
+        report,
+        map: next,
+        graph: next_graph,
     })
 }

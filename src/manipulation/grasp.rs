@@ -80,6 +80,9 @@ pub struct GraspReport {
     /// Removed because closing the gripper on the object would touch the map (fingertips
     /// dipping into the support).
     pub removed_closing: usize,
+    /// Removed by the caller's own check ([`GraspPlanner::plan_accepting`]: the whole pick
+    /// motion, pre-grasp to carry, for the task loop).
+    pub removed_motion: usize,
 }
 
 /// The object to grasp: its voxel centres and normals in `map` (the memory's `f32`).
@@ -304,6 +307,20 @@ impl GraspPlanner<'_> {
         map_from_base: &Iso3d,
         external: &[Iso3d],
     ) -> Result<GraspReport, GraspError> {
+        self.plan_accepting(object, obstacles, map_from_base, external, &mut |_| true)
+    }
+
+    /// [`Self::plan`], where a grasp that passes every filter is kept only when `accept` takes
+    /// it too (else the next cheapest is tried): the caller's check of what the planner does
+    /// not see, such as the whole pick motion.
+    pub fn plan_accepting(
+        &self,
+        object: &ObjectCloud<'_>,
+        obstacles: &VoxelObstacles,
+        map_from_base: &Iso3d,
+        external: &[Iso3d],
+        accept: &mut dyn FnMut(&Grasp) -> bool,
+    ) -> Result<GraspReport, GraspError> {
         if object.points.is_empty() {
             return Err(GraspError::EmptyObject);
         }
@@ -465,7 +482,7 @@ impl GraspPlanner<'_> {
             }
             match result {
                 Ok((fit, joints)) => {
-                    report.best = Some(Grasp {
+                    let grasp = Grasp {
                         candidate: GraspCandidate {
                             map_from_tcp: map_from_base * fit.base_from_tcp,
                             kind,
@@ -478,8 +495,12 @@ impl GraspPlanner<'_> {
                             self.config.rotation_cost_weight,
                         ),
                         width_m: fit.width_m,
-                    });
-                    break;
+                    };
+                    if accept(&grasp) {
+                        report.best = Some(grasp);
+                        break;
+                    }
+                    report.removed_motion += 1;
                 }
                 Err(Reject::Collision) => report.removed_collision += 1,
                 Err(Reject::Object) => report.removed_object += 1,

@@ -277,6 +277,9 @@ pub struct PlaceReport {
     pub removed_ik: usize,
     /// Free, reachable spots where the arm would touch the map or itself.
     pub removed_collision: usize,
+    /// Free, reachable, collision-free spots the caller's check refused
+    /// ([`PlacePlanner::plan_accepting`]: the whole place motion, for the task loop).
+    pub removed_motion: usize,
     /// The probed reach at the release height, metres from the arm's axis (`None`: not
     /// probed, or the anchor itself is reachable).
     pub probed_reach_m: Option<f64>,
@@ -299,6 +302,27 @@ impl PlacePlanner<'_> {
         obstacles: &VoxelObstacles,
         gripper_rad: f64,
         current: &Joints,
+    ) -> Result<PlaceReport, PlaceError> {
+        self.plan_accepting(
+            req,
+            map_from_base,
+            obstacles,
+            gripper_rad,
+            current,
+            &mut |_| true,
+        )
+    }
+
+    /// [`Self::plan`], where a release that passes every filter is kept only when `accept`
+    /// takes it too (else the search goes on): the caller's check of the whole place motion.
+    pub fn plan_accepting(
+        &self,
+        req: &PlaceRequest<'_>,
+        map_from_base: &Iso3d,
+        obstacles: &VoxelObstacles,
+        gripper_rad: f64,
+        current: &Joints,
+        accept: &mut dyn FnMut(&ArmPlace) -> bool,
     ) -> Result<PlaceReport, PlaceError> {
         let base_from_map = map_from_base.inverse();
         let mut report = PlaceReport::default();
@@ -337,6 +361,7 @@ impl PlacePlanner<'_> {
                 }
             }
             let mut reached = false;
+            let mut motion_rejected = false;
             for &yaw in &headings {
                 let Some((map_from_tcp, base_from_tcp, joints)) =
                     solve(&p.map_from_tcp, &p.release_bottom, yaw)
@@ -351,17 +376,32 @@ impl PlacePlanner<'_> {
                 {
                     continue;
                 }
+                let mut place = p.clone();
+                place.map_from_tcp = map_from_tcp;
+                if !accept(&ArmPlace {
+                    place,
+                    base_from_tcp,
+                    joints,
+                }) {
+                    motion_rejected = true;
+                    continue;
+                }
                 found = Some((map_from_tcp, base_from_tcp, joints));
                 return true;
             }
-            if reached {
+            if motion_rejected {
+                report.removed_motion += 1;
+            } else if reached {
                 report.removed_collision += 1;
             } else {
                 report.removed_ik += 1;
             }
             false
         })?;
-        let filtered = report.removed_reach + report.removed_ik + report.removed_collision;
+        let filtered = report.removed_reach
+            + report.removed_ik
+            + report.removed_collision
+            + report.removed_motion;
         report.spots_not_free = rejected - filtered;
         if let (Some(mut place), Some((map_from_tcp, base_from_tcp, joints))) = (place, found) {
             place.map_from_tcp = map_from_tcp;

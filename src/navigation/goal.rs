@@ -42,6 +42,24 @@ pub fn select_goal(
     config: &NavigationConfig,
     limits: &SearchLimits,
 ) -> Result<Goal, NavError> {
+    let band_m = grid.cell_size_m();
+    let mut all = select_goals(grid, start, target, relative_to, config, limits, band_m)?;
+    Ok(all.swap_remove(0))
+}
+
+/// The candidates of [`select_goal`] in a band `band_m` wide beyond the least standoff
+/// (one cell: exactly its candidates, the first its choice), nearest the object first and then
+/// by its score: for a caller that must also check what the grid cannot, such as whether the
+/// arm finds a grasp from there. Never empty on `Ok`.
+pub fn select_goals(
+    grid: &NavGrid,
+    start: Pose2,
+    target: &[Point3],
+    relative_to: Option<&[Point3]>,
+    config: &NavigationConfig,
+    limits: &SearchLimits,
+    band_m: f64,
+) -> Result<Vec<Goal>, NavError> {
     let start_cell = grid.cell_at(start.x, start.y).ok_or(NavError::OutsideMap {
         x: start.x,
         y: start.y,
@@ -80,8 +98,9 @@ pub fn select_goal(
             target_cells: footprint.len(),
         });
     };
-    let mut best: Option<(f64, Goal)> = None;
-    for i in (0..w * h).filter(|&i| eligible(i) && d_fp[i] < d_min + s) {
+    let mut found: Vec<(f64, Goal)> = Vec::new();
+    let band = band_m.max(s);
+    for i in (0..w * h).filter(|&i| eligible(i) && d_fp[i] < d_min + band) {
         let c = grid.cell(i);
         let p = grid.centre(c);
         let Some(near) = nearest(grid, &footprint, p) else {
@@ -104,25 +123,27 @@ pub fn select_goal(
             .and_then(|r| nearest(grid, r, arm))
             .map_or(0.0, |q| dist(arm, q));
         let score = travel[i] + config.relative_to_weight * rel;
-        if best
-            .as_ref()
-            .is_none_or(|(b, _)| score.total_cmp(b) == Ordering::Less)
-        {
-            best = Some((
-                score,
-                Goal {
-                    pose: Pose2::new(p[0], p[1], wrap_angle(yaw)),
-                    cell: c,
-                    travel_cost: travel[i],
-                    standoff_m: dist(p, near),
-                    arm_distance_m: arm_distance,
-                },
-            ));
-        }
+        found.push((
+            score,
+            Goal {
+                pose: Pose2::new(p[0], p[1], wrap_angle(yaw)),
+                cell: c,
+                travel_cost: travel[i],
+                standoff_m: dist(p, near),
+                arm_distance_m: arm_distance,
+            },
+        ));
     }
-    best.map(|(_, g)| g).ok_or(NavError::NoReachableGoal {
-        target_cells: footprint.len(),
-    })
+    if found.is_empty() {
+        return Err(NavError::NoReachableGoal {
+            target_cells: footprint.len(),
+        });
+    }
+    // Rings of one cell outwards, each by score; cells come in index order and the sort is
+    // stable: ties keep the lowest index first.
+    let ring = |g: &Goal| ((d_fp[grid.index(g.cell)] - d_min) / s).floor() as i64;
+    found.sort_by(|a, b| ring(&a.1).cmp(&ring(&b.1)).then(a.0.total_cmp(&b.0)));
+    Ok(found.into_iter().map(|(_, g)| g).collect())
 }
 
 /// Sorted, deduplicated indices of the cells holding the points' floor projection.

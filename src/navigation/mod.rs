@@ -19,7 +19,7 @@ pub use astar::{SearchLimits, astar};
 pub use drive::{DriveError, Driven, drive};
 pub use error::NavError;
 pub use follower::{Control, Follower};
-pub use goal::{Goal, select_goal};
+pub use goal::{Goal, select_goal, select_goals};
 pub use grid::{Cell, GridInput, NavGrid, OccupancyGridData};
 pub use memory_view::{FloorSampling, MemoryView};
 pub use messages::{occupancy_grid_msg, path_msg};

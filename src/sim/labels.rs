@@ -319,6 +319,50 @@ impl Labeler {
     }
 }
 
+/// `detections` as the `vision_msgs/Detection2DArray` of DESIGN.md §4 (`class_id` the class
+/// name, `id` the mask value), stamped with `header`: what a bag or an external detector
+/// carries beside the mask.
+pub fn detection_array(
+    detections: &[Detection],
+    header: &crate::msg::std_msgs::Header,
+) -> crate::msg::vision_msgs::Detection2DArray {
+    use crate::msg::vision_msgs::{
+        BoundingBox2D, Detection2D, Detection2DArray, ObjectHypothesis, ObjectHypothesisWithPose,
+        Point2D, Pose2D,
+    };
+    Detection2DArray {
+        header: header.clone(),
+        detections: detections
+            .iter()
+            .map(|d| {
+                let (c, s) = d.bbox.center_size();
+                Detection2D {
+                    header: header.clone(),
+                    results: vec![ObjectHypothesisWithPose {
+                        hypothesis: ObjectHypothesis {
+                            class_id: d.class_name.clone(),
+                            score: d.score as f64,
+                        },
+                        ..Default::default()
+                    }],
+                    bbox: BoundingBox2D {
+                        center: Pose2D {
+                            position: Point2D {
+                                x: c[0] as f64,
+                                y: c[1] as f64,
+                            },
+                            theta: 0.0,
+                        },
+                        size_x: s[0] as f64,
+                        size_y: s[1] as f64,
+                    },
+                    id: d.id.to_string(),
+                }
+            })
+            .collect(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -15,6 +15,7 @@ mod bag_rosbag2_samples;
 mod bag_sync;
 mod config_files;
 mod eval_cli;
+mod executive_tasks;
 mod follower_sim;
 mod ik_success;
 mod memory_e2e;
