@@ -158,6 +158,11 @@ pub enum Command {
     /// driver's topics (/cmd_vel in; /odom and /tf out) plus its true pose on a ground-truth
     /// topic, until SIGINT or SIGTERM; then prints where it stopped. Arm and cameras: not yet.
     SimRobot(SimRobotArgs),
+    /// The daemon: a ROS 2 node taking natural-language tasks on the task topic, carrying them
+    /// out one after the other with the long-term task loop, publishing one JSON status event
+    /// per state change; cancel on the cancel topic; SIGINT/SIGTERM stop it (exit 0). The
+    /// robot is, for now, the in-process simulated one (--sim-seed).
+    Run(RunArgs),
     /// Forward and inverse kinematics of the xArm6 (poses in `link_base`).
     #[command(subcommand)]
     Arm(ArmCommand),
@@ -547,6 +552,22 @@ pub struct NavigateArgs {
     /// The base is taken to start at --from (or the default start).
     #[arg(long)]
     pub drive: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// The memory folder (built by `map build`); every observation adds a version.
+    #[arg(long)]
+    pub memory: PathBuf,
+    /// Run on the in-process simulated robot of synthetic home N (where its scan ended,
+    /// config `sim.scan_frames` frames); the robot over ROS 2 is not built yet.
+    #[arg(long)]
+    pub sim_seed: Option<u64>,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Print one JSON document when it stops.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args, Debug)]

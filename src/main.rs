@@ -333,6 +333,20 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 "sim-robot",
             )
         }
+        Command::Run(args) => {
+            let opts = jobs::run::RunOptions {
+                memory: args.memory.clone(),
+                sim_seed: args.sim_seed,
+                offline: args.model.offline,
+            };
+            let stop = stop_on_signals()?;
+            let context = format!("run on memory {}", args.memory.display());
+            emit(
+                jobs::run::run(&config()?, &opts, &stop),
+                args.json,
+                &context,
+            )
+        }
         Command::Arm(ArmCommand::Fk(args)) => {
             emit(jobs::arm::arm_fk_job(&args.joints), args.json, "arm fk")
         }

@@ -53,6 +53,8 @@ pub struct TopicsConfig {
     pub detection_masks: String,
     /// Natural-language tasks in (std_msgs/String).
     pub task: String,
+    /// Cancel requests in (std_msgs/String: a task id, or empty for the current task).
+    pub cancel: String,
     /// Base velocity commands out (geometry_msgs/Twist).
     pub cmd_vel: String,
     /// Status events out (std_msgs/String, JSON).
@@ -80,6 +82,7 @@ impl Default for TopicsConfig {
             detections: "/dovsg/detections".to_string(),
             detection_masks: "/dovsg/detection_masks".to_string(),
             task: "/dovsg/task".to_string(),
+            cancel: "/dovsg/cancel".to_string(),
             cmd_vel: "/cmd_vel".to_string(),
             status: "/dovsg/status".to_string(),
             scene_graph: "/dovsg/scene_graph".to_string(),
@@ -103,6 +106,7 @@ impl TopicsConfig {
             ("detections", &self.detections),
             ("detection_masks", &self.detection_masks),
             ("task", &self.task),
+            ("cancel", &self.cancel),
             ("cmd_vel", &self.cmd_vel),
             ("status", &self.status),
             ("scene_graph", &self.scene_graph),

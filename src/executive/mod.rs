@@ -52,6 +52,8 @@ pub struct Task {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum State {
+    /// Waiting behind the current task (the daemon's queue).
+    Queued,
     Planning,
     Navigating,
     Observing,

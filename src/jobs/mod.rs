@@ -19,6 +19,7 @@ pub mod perceive;
 pub mod plan;
 pub mod report;
 pub mod rollback;
+pub mod run;
 pub mod sim_robot;
 pub mod synth;
 pub mod update;
@@ -88,6 +89,11 @@ pub enum JobError {
     Navigate(#[from] navigate::NavigateError),
     #[error(transparent)]
     Robot(#[from] crate::robot::RobotError),
+    #[error(
+        "no robot to run: the robot over ROS 2 (camera, base and xarm_ros2 drivers) is not \
+         built yet; give --sim-seed N to run on the in-process simulated robot of home N"
+    )]
+    NoRobot,
     #[error(transparent)]
     Arm(arm::ArmJobError),
     #[error(transparent)]
@@ -150,7 +156,8 @@ impl JobError {
             | JobError::NothingToBuild { .. }
             | JobError::PngFrame { .. }
             | JobError::StoredParams(_)
-            | JobError::RecoveredBag { .. } => true,
+            | JobError::RecoveredBag { .. }
+            | JobError::NoRobot => true,
             JobError::Store(e) => !matches!(
                 e,
                 StoreError::Sqlite { .. }

@@ -35,6 +35,7 @@ mod planning_rules;
 mod reloc_matcher;
 mod report;
 mod ros_dds;
+mod run_ros;
 mod seven_scenes;
 mod sim_change;
 mod sim_render;

@@ -4,7 +4,7 @@
 //! latched `/map` (joining late) and the simulator's true pose. The drive is judged by the
 //! true pose, not by the navigator's report.
 
-use crate::common::netns::{self, TestResult};
+use crate::common::netns::{self, Process, TestResult};
 use crate::common::{s, seed3_home};
 use dovsg::config::FollowerConfig;
 use dovsg::msg::geometry_msgs::Twist;
@@ -13,7 +13,6 @@ use dovsg::navigation::messages::pose2_of_msg;
 use dovsg::navigation::{Pose2, wrap_angle};
 use dovsg::ros::{Node, Subscriber, reliable_qos, transient_local_qos};
 use std::path::PathBuf;
-use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// The memory folder, handed to the child inside the namespace (it is built outside, once).
@@ -27,65 +26,6 @@ fn memory() -> PathBuf {
     match std::env::var_os(MEMORY_ENV) {
         Some(p) if netns::inside() => PathBuf::from(p),
         _ => seed3_home().2.clone(),
-    }
-}
-
-/// A child process that is killed if the test ends before it is waited for.
-struct Process(Option<Child>);
-
-impl Process {
-    fn spawn(domain: u16, args: &[&str]) -> std::io::Result<Self> {
-        Command::new(env!("CARGO_BIN_EXE_dovsg"))
-            .args(["--log", "warn"])
-            .args(args)
-            .env("ROS_DOMAIN_ID", domain.to_string())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .map(|c| Process(Some(c)))
-    }
-
-    fn signal(&self, name: &str) -> TestResult {
-        let pid = self.0.as_ref().ok_or("process already waited for")?.id();
-        let ok = Command::new("kill")
-            .args([format!("-{name}"), pid.to_string()])
-            .status()?
-            .success();
-        if ok {
-            Ok(())
-        } else {
-            Err(format!("kill -{name} {pid} failed").into())
-        }
-    }
-
-    fn running(&mut self) -> Result<bool, std::io::Error> {
-        match self.0.as_mut() {
-            Some(c) => Ok(c.try_wait()?.is_none()),
-            None => Ok(false),
-        }
-    }
-
-    /// Waits for the exit (killing the process after `limit`).
-    fn finish(&mut self, limit: Duration) -> Result<Output, Box<dyn std::error::Error>> {
-        let deadline = Instant::now() + limit;
-        while self.running()? {
-            if Instant::now() > deadline {
-                self.signal("KILL")?;
-                return Err(format!("process still running after {limit:?}").into());
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let child = self.0.take().ok_or("process already waited for")?;
-        Ok(child.wait_with_output()?)
-    }
-}
-
-impl Drop for Process {
-    fn drop(&mut self) {
-        if let Some(mut c) = self.0.take() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
     }
 }
 

@@ -88,3 +88,66 @@ pub fn only_loopback() -> TestResult {
     }
     Ok(())
 }
+
+/// A `dovsg` child process (on ROS domain `domain`, logs at warn) that is killed if the test
+/// ends before it is waited for.
+pub struct Process(Option<std::process::Child>);
+
+impl Process {
+    pub fn spawn(domain: u16, args: &[&str]) -> std::io::Result<Self> {
+        std::process::Command::new(env!("CARGO_BIN_EXE_dovsg"))
+            .args(["--log", "warn"])
+            .args(args)
+            .env("ROS_DOMAIN_ID", domain.to_string())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .map(|c| Process(Some(c)))
+    }
+
+    pub fn signal(&self, name: &str) -> TestResult {
+        let pid = self.0.as_ref().ok_or("process already waited for")?.id();
+        let ok = Command::new("kill")
+            .args([format!("-{name}"), pid.to_string()])
+            .status()?
+            .success();
+        if ok {
+            Ok(())
+        } else {
+            Err(format!("kill -{name} {pid} failed").into())
+        }
+    }
+
+    pub fn running(&mut self) -> Result<bool, std::io::Error> {
+        match self.0.as_mut() {
+            Some(c) => Ok(c.try_wait()?.is_none()),
+            None => Ok(false),
+        }
+    }
+
+    /// Waits for the exit (killing the process after `limit`).
+    pub fn finish(
+        &mut self,
+        limit: std::time::Duration,
+    ) -> Result<std::process::Output, Box<dyn std::error::Error>> {
+        let deadline = std::time::Instant::now() + limit;
+        while self.running()? {
+            if std::time::Instant::now() > deadline {
+                self.signal("KILL")?;
+                return Err(format!("process still running after {limit:?}").into());
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let child = self.0.take().ok_or("process already waited for")?;
+        Ok(child.wait_with_output()?)
+    }
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
