@@ -365,11 +365,7 @@ const MIN_TOUCH_VOXELS: usize = 3;
 /// never seen as two detections at once, not both mapped before an update: pieces of one
 /// object.
 fn touches(a: &MapObject, b: &MapObject, ev: &TouchEvidence, offsets: &[[i32; 3]]) -> bool {
-    if offsets.is_empty()
-        || a.class != b.class
-        || (ev.old.contains(&a.id) && ev.old.contains(&b.id))
-        || ev.distinct.contains(&(a.id.min(b.id), a.id.max(b.id)))
-    {
+    if offsets.is_empty() || !may_be_pieces(a, b, ev) {
         return false;
     }
     let (small, large) = if a.voxels.len() <= b.voxels.len() {
@@ -378,6 +374,14 @@ fn touches(a: &MapObject, b: &MapObject, ev: &TouchEvidence, offsets: &[[i32; 3]
         (b, a)
     };
     count_near(&small.voxels, &large.voxels, offsets, MIN_TOUCH_VOXELS) >= MIN_TOUCH_VOXELS
+}
+
+/// What both piece rules (touching, the column rule) ask first: one class, not both mapped
+/// before an update, never seen as two detections in one keyframe.
+fn may_be_pieces(a: &MapObject, b: &MapObject, ev: &TouchEvidence) -> bool {
+    a.class == b.class
+        && !(ev.old.contains(&a.id) && ev.old.contains(&b.id))
+        && !ev.distinct.contains(&(a.id.min(b.id), a.id.max(b.id)))
 }
 
 /// Gap samples per column and columns per pair tried by the column rule: enough to see a
@@ -405,11 +409,9 @@ fn stacked_with_hidden_gap(
     part_classes: &[String],
 ) -> bool {
     if cfg.merge_column_gap_m <= 0.0
-        || a.class != b.class
+        || !may_be_pieces(a, b, ev)
         || part_classes.iter().any(|c| c == &a.class)
         || ev.free_space.is_empty()
-        || (ev.old.contains(&a.id) && ev.old.contains(&b.id))
-        || ev.distinct.contains(&(a.id.min(b.id), a.id.max(b.id)))
     {
         return false;
     }
@@ -780,7 +782,6 @@ mod tests {
     /// the rule off, they stay two.
     #[test]
     fn pieces_stacked_over_a_gap_no_view_saw_into_merge() {
-        use crate::geometry::camera::Pinhole;
         use crate::geometry::image::DepthImage;
         use crate::geometry::math::{Iso3, Point3, UnitQuat, Vec3};
         let cfg = AssociationConfig::default();
@@ -803,14 +804,7 @@ mod tests {
         // Optical z along map +y, optical x along map +x, optical y down.
         let rot = UnitQuat::face_towards(&Vec3::new(0.0, 1.0, 0.0), &Vec3::new(0.0, 0.0, -1.0));
         let camera_pose = Iso3::from_parts(Vec3::new(0.15, -1.0, 0.17).into(), rot);
-        let camera = Pinhole {
-            fx: 100.0,
-            fy: 100.0,
-            cx: 39.5,
-            cy: 29.5,
-            width: 80,
-            height: 60,
-        };
+        let camera = crate::memory::free_space::tests::camera();
         // The pose is what the test says: the gap's middle lies 1.285 m ahead, in the image.
         let gap_mid = camera_pose
             .inverse()

@@ -113,11 +113,12 @@ impl FreeSpace {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::geometry::math::Vec3;
 
-    fn camera() -> Pinhole {
+    /// An 80 x 60 camera with a 100 px focal length (the column rule's tests use it too).
+    pub(crate) fn camera() -> Pinhole {
         Pinhole {
             fx: 100.0,
             fy: 100.0,
