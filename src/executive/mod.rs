@@ -890,7 +890,17 @@ impl<'a> Executive<'a> {
             if seg.stage == Stage::Close {
                 let reached = robot.move_gripper(closed)?;
                 if (reached - closed).abs() <= c.executive.holding_margin_rad {
+                    // Back out the way the hand came in (the approach, then the pre-grasp
+                    // segment, both checked free), then to the ready pose.
                     robot.move_gripper(open)?;
+                    let back: Vec<_> = plan
+                        .segments
+                        .iter()
+                        .filter(|s| matches!(s.stage, Stage::PreGrasp | Stage::Grasp))
+                        .flat_map(|s| s.waypoints.iter().copied())
+                        .rev()
+                        .collect();
+                    robot.move_arm(&back)?;
                     robot.move_arm(&[m.ready_joints_rad])?;
                     return Err(StepError::EmptyGripper {
                         id,

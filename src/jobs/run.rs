@@ -3,9 +3,9 @@
 //! are carried out one after the other by the task loop ([`Executive`]) with no reset between
 //! them; every state change goes out as one JSON on `topics.status`, the scene graph on
 //! `topics.scene_graph` after each task. `topics.cancel` (a task id, or empty for the current
-//! task) cancels a waiting task at once and the current one at its next state change or inside
-//! a drive (base stopped, arm to the ready pose). SIGINT / SIGTERM cancel the current task the
-//! same way and end the run (exit 0).
+//! task) cancels a waiting task at once and the current one at its next state change (base
+//! stopped, arm to the ready pose). SIGINT / SIGTERM cancel the current task at once (a drive
+//! stops within a control tick) and end the run (exit 0).
 //!
 //! The robot today is the in-process simulated one (`--sim-seed N`: the synthetic home N,
 //! the robot where its scan ended); the robot over ROS 2 (the camera, base and xarm_ros2
@@ -97,7 +97,7 @@ struct Inbox {
 impl Inbox {
     /// Takes what arrived: new tasks queued (or refused when full), cancels applied to the
     /// queue; returns whether the current task (id `current`) is to be cancelled.
-    fn poll(&mut self, io: &Io, current: Option<&str>) -> Result<bool, JobError> {
+    fn poll(&mut self, io: &Io, current: Option<&str>, now_s: f64) -> Result<bool, JobError> {
         let mut cancel_current = false;
         while let Some(m) = io.cancels.take().map_err(RobotError::from)? {
             let id = m.data.trim();
@@ -108,7 +108,7 @@ impl Inbox {
             self.queue.retain(|t| t.id != id);
             if self.queue.len() < before {
                 self.cancelled_waiting += 1;
-                publish(io, &waiting_event(id, "cancelled while waiting"));
+                publish(io, &waiting_event(id, "cancelled while waiting", now_s));
             }
         }
         while let Some(m) = io.tasks.take().map_err(RobotError::from)? {
@@ -119,7 +119,11 @@ impl Inbox {
                 self.refused += 1;
                 publish(
                     io,
-                    &waiting_event(&id, "refused: the queue is full (executive.queue_capacity)"),
+                    &waiting_event(
+                        &id,
+                        "refused: the queue is full (executive.queue_capacity)",
+                        now_s,
+                    ),
                 );
                 continue;
             }
@@ -130,7 +134,7 @@ impl Inbox {
                     state: crate::executive::State::Queued,
                     subtask: None,
                     detail: text.clone(),
-                    time_s: 0.0,
+                    time_s: now_s,
                 },
             );
             self.queue.push_back(Task { id, text });
@@ -139,13 +143,13 @@ impl Inbox {
     }
 }
 
-fn waiting_event(id: &str, detail: &str) -> StatusEvent {
+fn waiting_event(id: &str, detail: &str, time_s: f64) -> StatusEvent {
     StatusEvent {
         task: id.to_string(),
         state: crate::executive::State::Failed,
         subtask: None,
         detail: detail.to_string(),
-        time_s: 0.0,
+        time_s,
     }
 }
 
@@ -214,21 +218,35 @@ pub fn run(config: &Config, opts: &RunOptions, stop: &AtomicBool) -> Result<RunR
     };
     let mut done = Vec::new();
     while !stop.load(Ordering::Relaxed) {
-        inbox.poll(&io, None)?;
+        inbox.poll(&io, None, crate::robot::Base::now_s(&robot))?;
         let Some(task) = inbox.queue.pop_front() else {
             std::thread::sleep(IDLE_POLL);
             continue;
         };
         let cancel = AtomicBool::new(false);
+        let finished = AtomicBool::new(false);
         let mut poll_error = None;
-        let outcome = exec.run_task(&mut robot, &task, &cancel, &mut |e| {
-            publish(&io, e);
-            // Between state changes: what arrived meanwhile, a cancel, a signal.
-            match inbox.poll(&io, Some(&task.id)) {
-                Ok(c) if c || stop.load(Ordering::Relaxed) => cancel.store(true, Ordering::Relaxed),
-                Ok(_) => {}
-                Err(e) => poll_error = Some(e),
-            }
+        let outcome = std::thread::scope(|scope| {
+            // A signal cancels at once, also in the middle of a drive (which watches the flag).
+            scope.spawn(|| {
+                while !finished.load(Ordering::Relaxed) {
+                    if stop.load(Ordering::Relaxed) {
+                        cancel.store(true, Ordering::Relaxed);
+                    }
+                    std::thread::sleep(IDLE_POLL);
+                }
+            });
+            let outcome = exec.run_task(&mut robot, &task, &cancel, &mut |e| {
+                publish(&io, e);
+                // Between state changes: what arrived meanwhile, and a cancel of this task.
+                match inbox.poll(&io, Some(&task.id), e.time_s) {
+                    Ok(true) => cancel.store(true, Ordering::Relaxed),
+                    Ok(false) => {}
+                    Err(e) => poll_error = Some(e),
+                }
+            });
+            finished.store(true, Ordering::Relaxed);
+            outcome
         });
         if let Some(e) = poll_error {
             return Err(e);

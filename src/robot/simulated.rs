@@ -304,7 +304,10 @@ impl Robot for SimRobot {
         let target = target_rad.clamp(open.min(closed), open.max(closed));
         let closing = (target - open).abs() > (self.gripper_rad - open).abs();
         self.carry_held();
-        self.gripper_rad = if closing && self.held.is_none() {
+        self.gripper_rad = if closing && self.held.is_some() {
+            // Already closed on the object: the fingers cannot go further.
+            self.gripper_rad
+        } else if closing {
             // The fingers stop where they meet something, or at the target.
             let stop = self.close();
             if (stop - open).abs() < (target - open).abs() {
@@ -317,9 +320,7 @@ impl Robot for SimRobot {
                 target
             }
         } else {
-            if !closing {
-                self.release();
-            }
+            self.release();
             target
         };
         let t = self.now_s() + GRIPPER_TIME_S;
@@ -486,6 +487,9 @@ mod tests {
         let stop = r.move_gripper(closed).expect("close");
         assert_eq!(r.held(), Some(1));
         assert!((stop - closed).abs() > 0.02, "stopped at {stop}");
+        // Closing again changes nothing: the fingers are on the block.
+        assert_eq!(r.move_gripper(closed).expect("close"), stop);
+        assert_eq!(r.held(), Some(1));
         // Carried: the base drives half a metre to its left, over the table.
         let before = r.truth().object(1).expect("pen").pose;
         r.command(Twist {
