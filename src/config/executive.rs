@@ -21,8 +21,9 @@ pub struct ExecutiveConfig {
     pub observe_j1_deg: Vec<f64>,
     /// ... and joint 5 at each of these, degrees (3 x 3 = DovSG's 9 wrist views).
     pub observe_j5_deg: Vec<f64>,
-    /// A navigation that fails (no path, blocked ahead) is planned again from where the base
-    /// stands at most this many times before the task fails.
+    /// A drive that fails (the path blocked ahead, stuck) is planned again to its goal from
+    /// where the base stopped at most this many times before the task fails. A plan that
+    /// fails is final: the same grid and start would fail the same way.
     pub max_replans: usize,
     /// A pick whose gripper closes on nothing is tried again (observe, re-ground, re-plan) at
     /// most this many times.

@@ -4,22 +4,19 @@
 //! gripper closes until a finger touches the object; both fingers must then touch it and no
 //! link may touch anything else, at the grasp pose open or at any step of the closing.
 
-use crate::bag::Compression;
 use crate::config::Config;
 use crate::eval::score::{MATCH_DISTANCE_M, Truth, match_objects, ratio};
 use crate::geometry::math::Real;
-use crate::jobs::build::{BuildOptions, build_map};
 use crate::jobs::grasp::{
     GraspFilters, MemoryVoxels, base_beside, filters_of, map_from_link_base, plan_grasp_of,
     start_pose,
 };
-use crate::jobs::synth::{SynthOptions, synth};
 use crate::jobs::{JobError, Report};
 use crate::manipulation::{ArmModel, GraspKind};
 use crate::memory::graph_json::SceneGraphJson;
 use crate::robot::sim_gripper::{CloseOutcome, TrueWorld, simulate_close};
 use crate::sim::NoiseSelection;
-use crate::sim::scene::{ObjectKind, Scene};
+use crate::sim::scene::ObjectKind;
 use crate::store::Store;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -200,35 +197,17 @@ pub fn evaluate_grasp_seed(
     seed: u64,
 ) -> Result<SeedGraspResult, JobError> {
     let dir = opts.work.join(format!("grasp-seed-{seed}"));
-    let memory = dir.join("memory");
-    if dir.exists() {
-        std::fs::remove_dir_all(&dir).map_err(crate::jobs::write_error(&dir))?;
-    }
-    synth(
+    // Exact class-name text features.
+    let home = super::harness::scanned_home(
         config,
-        &SynthOptions {
-            seed,
-            out: dir.clone(),
-            frames: opts.frames,
-            noise: opts.noise,
-            compression: Compression::Lz4,
-            quiet: opts.quiet,
-            png_frames: Vec::new(),
-        },
+        &dir,
+        seed,
+        opts.frames,
+        opts.noise,
+        true,
+        opts.quiet,
     )?;
-    build_map(
-        config,
-        &BuildOptions {
-            bag: dir.join("scan.mcap"),
-            memory: memory.clone(),
-            offline: true,
-            quiet: opts.quiet,
-            strict: false,
-        },
-    )?;
-    let path = dir.join("scene.json");
-    let text = std::fs::read_to_string(&path).map_err(crate::jobs::read_error(&path))?;
-    let scene = Scene::from_json(&text)?;
+    let (memory, scene) = (home.memory, home.scene);
     let store = Store::open(&memory)?;
     let (map, graph) = store.load(None)?;
     let doc = SceneGraphJson::new(1, 0, &map, &graph);
@@ -367,13 +346,7 @@ pub fn evaluate_grasps(
         failures: failures.into_iter().collect(),
         seeds,
     };
-    if let Some(path) = &opts.json_out {
-        let text = serde_json::to_string_pretty(&report).map_err(|source| JobError::Json {
-            path: path.clone(),
-            source,
-        })?;
-        std::fs::write(path, text).map_err(crate::jobs::write_error(path))?;
-    }
+    super::harness::write_json_out(opts.json_out.as_deref(), &report)?;
     Ok(report)
 }
 

@@ -130,6 +130,67 @@ fn read_scene(path: &Path) -> Result<Scene, JobError> {
     Ok(Scene::from_json(&text)?)
 }
 
+/// One home of a measurement: the memory built from its scan, and its truth.
+pub struct ScannedHome {
+    pub memory: PathBuf,
+    pub scene: Scene,
+}
+
+/// Synthesises home `seed` into `dir` (removed first when it exists) and builds the memory of
+/// its scan in `dir/memory`: where `eval --grasp` and `eval --tasks` start from.
+pub fn scanned_home(
+    config: &Config,
+    dir: &Path,
+    seed: u64,
+    frames: Option<u32>,
+    noise: NoiseSelection,
+    offline: bool,
+    quiet: bool,
+) -> Result<ScannedHome, JobError> {
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).map_err(crate::jobs::write_error(dir))?;
+    }
+    synth(
+        config,
+        &SynthOptions {
+            seed,
+            out: dir.to_path_buf(),
+            frames,
+            noise,
+            compression: Compression::Lz4,
+            quiet,
+            png_frames: Vec::new(),
+        },
+    )?;
+    let memory = dir.join("memory");
+    build_map(
+        config,
+        &BuildOptions {
+            bag: dir.join("scan.mcap"),
+            memory: memory.clone(),
+            offline,
+            quiet,
+            strict: false,
+        },
+    )?;
+    Ok(ScannedHome {
+        memory,
+        scene: read_scene(&dir.join("scene.json"))?,
+    })
+}
+
+/// Writes `report` as pretty JSON to `path` when given (`--json-out`).
+pub fn write_json_out<T: Serialize>(path: Option<&Path>, report: &T) -> Result<(), JobError> {
+    let Some(path) = path else {
+        return Ok(());
+    };
+    let text = serde_json::to_string_pretty(report).map_err(|source| JobError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    std::fs::write(path, text).map_err(crate::jobs::write_error(path))
+}
+
 /// Scores the head version of a memory folder against a true scene.
 pub fn score_memory(
     memory: &Path,
@@ -502,13 +563,7 @@ pub fn run_seeds<T: Send>(
 /// Runs the evaluation over all seeds.
 pub fn evaluate(config: &Config, opts: &EvalOptions) -> Result<EvalReport, JobError> {
     let report = evaluate_seeds(config, opts)?;
-    if let Some(path) = &opts.json_out {
-        let text = serde_json::to_string_pretty(&report).map_err(|source| JobError::Json {
-            path: path.clone(),
-            source,
-        })?;
-        std::fs::write(path, text).map_err(crate::jobs::write_error(path))?;
-    }
+    write_json_out(opts.json_out.as_deref(), &report)?;
     Ok(report)
 }
 

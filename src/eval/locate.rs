@@ -284,13 +284,7 @@ pub fn evaluate_locate(config: &Config, opts: &EvalOptions) -> Result<LocateEval
             .collect(),
         seeds,
     };
-    if let Some(path) = &opts.json_out {
-        let text = serde_json::to_string_pretty(&report).map_err(|source| JobError::Json {
-            path: path.clone(),
-            source,
-        })?;
-        std::fs::write(path, text).map_err(crate::jobs::write_error(path))?;
-    }
+    super::harness::write_json_out(opts.json_out.as_deref(), &report)?;
     Ok(report)
 }
 

@@ -18,13 +18,11 @@
 //! has several: then any of them is what the words ask for).
 
 use super::harness::{EvalOptions, run_seeds};
-use crate::bag::Compression;
 use crate::config::Config;
 use crate::eval::score::ratio;
 use crate::executive::{Executive, StatusEvent, Task, TaskOutcome};
 use crate::geometry::math::Real;
-use crate::jobs::build::{BuildOptions, build_map};
-use crate::jobs::synth::{SynthOptions, sim_config, synth};
+use crate::jobs::synth::sim_config;
 use crate::jobs::{JobError, Report};
 use crate::planning::Action;
 use crate::robot::sim_gripper::TrueWorld;
@@ -269,35 +267,16 @@ fn evaluate_seed(
     seed: u64,
 ) -> Result<(Vec<TaskResult>, Vec<String>), JobError> {
     let dir = opts.work.join(format!("tasks-seed-{seed}"));
-    if dir.exists() {
-        std::fs::remove_dir_all(&dir).map_err(crate::jobs::write_error(&dir))?;
-    }
-    synth(
+    let home = super::harness::scanned_home(
         config,
-        &SynthOptions {
-            seed,
-            out: dir.clone(),
-            frames: opts.frames,
-            noise: opts.noise,
-            compression: Compression::Lz4,
-            quiet: opts.quiet,
-            png_frames: Vec::new(),
-        },
+        &dir,
+        seed,
+        opts.frames,
+        opts.noise,
+        opts.offline,
+        opts.quiet,
     )?;
-    let memory = dir.join("memory");
-    build_map(
-        config,
-        &BuildOptions {
-            bag: dir.join("scan.mcap"),
-            memory: memory.clone(),
-            offline: opts.offline,
-            quiet: opts.quiet,
-            strict: false,
-        },
-    )?;
-    let path = dir.join("scene.json");
-    let text = std::fs::read_to_string(&path).map_err(crate::jobs::read_error(&path))?;
-    let scene = Scene::from_json(&text)?;
+    let (memory, scene) = (home.memory, home.scene);
     let start = crate::jobs::sim_robot::scan_end_pose(config, seed)?;
     let defaults = SimBaseConfig::default();
     let odom_scale = if opts.noise.pose { 1.0 } else { 0.0 };
@@ -433,13 +412,7 @@ pub fn evaluate_tasks(config: &Config, opts: &EvalOptions) -> Result<TaskEvalRep
         failure_breakdown,
         tasks,
     };
-    if let Some(path) = &opts.json_out {
-        let text = serde_json::to_string_pretty(&report).map_err(|source| JobError::Json {
-            path: path.clone(),
-            source,
-        })?;
-        std::fs::write(path, text).map_err(crate::jobs::write_error(path))?;
-    }
+    super::harness::write_json_out(opts.json_out.as_deref(), &report)?;
     Ok(report)
 }
 

@@ -4,8 +4,8 @@
 //! check the result with a fresh view } -> report, with no reset between tasks.
 //!
 //! A failing step is typed ([`StepError`]) and reported on the status stream; the loop tries
-//! again what makes sense within `executive.*` bounds (a navigation planned again from where
-//! the base stands, a pick that closed on nothing observed and planned again) and then gives
+//! again what makes sense within `executive.*` bounds (a failed drive planned again from where
+//! the base stopped, a pick that closed on nothing observed and planned again) and then gives
 //! up on that task with the reason, never by panicking. The robot behind [`Robot`] may be the
 //! simulated one or the real one; time is the robot's ([`clock`]).
 //!
@@ -200,8 +200,8 @@ struct Holding {
     phrase: String,
     /// The grasp, map frame.
     grasp: Grasp,
-    /// The object's voxel centres when it was picked (the memory forgets it once the place it
-    /// stood is seen empty).
+    /// The object's voxel centres when it was picked (the memory forgets the object as soon
+    /// as it is held).
     points: Vec<Point3>,
     /// The gripper's drive angle holding it.
     gripper_rad: f64,
@@ -215,6 +215,9 @@ pub struct Executive<'a> {
     arm: ArmModel,
     planner: Box<dyn Planner>,
     holding: Option<Holding>,
+    /// The navigation grid's input from the keyframes (read once: keyframes come with the
+    /// build and every version shares them).
+    floor: Option<crate::navigation::MemoryView>,
     /// Perception tallies over the whole run.
     pub labels: LabelCounts,
     pub filters: FilterTotals,
@@ -237,6 +240,7 @@ impl<'a> Executive<'a> {
             arm: ArmModel::xarm6().map_err(JobError::from)?,
             planner,
             holding: None,
+            floor: None,
             labels: LabelCounts::default(),
             filters: FilterTotals::default(),
         })
@@ -484,7 +488,8 @@ impl<'a> Executive<'a> {
     }
 
     /// Drives beside object `id` (nearest the `reference` object when given), planning again
-    /// from where the base stands when a plan or a drive fails, up to `executive.max_replans`.
+    /// to the goal from where the base stopped when a drive fails, up to
+    /// `executive.max_replans`.
     fn navigate<R: Robot + ?Sized>(
         &mut self,
         robot: &mut R,
@@ -496,18 +501,25 @@ impl<'a> Executive<'a> {
     ) -> Result<(), StepError> {
         let store = Store::open(&self.memory).map_err(JobError::from)?;
         let (map, _) = store.load(None).map_err(JobError::from)?;
-        let (view, _) = crate::jobs::navigate::memory_view(self.config, &store, &map)?;
+        let mut view = match &self.floor {
+            Some(v) => v.clone(),
+            None => {
+                let (v, _) = crate::jobs::navigate::floor_view(self.config, &store, &map)?;
+                self.floor = Some(v.clone());
+                v
+            }
+        };
+        view.add_objects(map.objects.values());
         let nav = &self.config.navigation;
         let grid = NavGrid::build(&view.input(), nav)
             .map_err(|source| StepError::Navigation { id, source })?;
-        let points = |id: u32| -> Vec<Point3> {
-            map.objects
-                .get(&id)
-                .map(|o| o.centres(map.voxel_size).collect())
-                .unwrap_or_default()
-        };
-        let target = points(id);
-        let reference = reference.map(points);
+        let mem = MemoryVoxels::new(&map);
+        let target = mem.points_of(id);
+        let reference = reference.map(|r| mem.points_of(r));
+        // The goal (checked for the arm's next step) is chosen once: a drive that fails is
+        // planned again to it from where the base stopped. A plan that fails is final (the
+        // same grid and start would fail the same way).
+        let mut goal: Option<Pose2> = None;
         let mut tries = 0;
         loop {
             tries += 1;
@@ -530,31 +542,23 @@ impl<'a> Executive<'a> {
                 GoalCheck::None => 0.0,
                 _ => self.config.executive.pick_base_band_m,
             };
-            let planned = select_goals(
-                &grid,
-                start,
-                &target,
-                reference.as_deref(),
-                nav,
-                &limits,
-                band,
-            )
-            .and_then(|goals| {
-                let goal = match check {
-                    GoalCheck::None => goals[0].pose,
-                    GoalCheck::Pick => self.workable_goal(&map, id, None, &goals),
-                    GoalCheck::Place(r) => self.workable_goal(&map, id, Some(r), &goals),
+            let chosen =
+                match goal {
+                    Some(g) => Ok(g),
+                    None => select_goals(&grid, start, target, reference, nav, &limits, band).map(
+                        |goals| match check {
+                            GoalCheck::None => goals[0].pose,
+                            GoalCheck::Pick => self.workable_goal(&mem, id, None, &goals),
+                            GoalCheck::Place(r) => self.workable_goal(&mem, id, Some(r), &goals),
+                        },
+                    ),
                 };
-                plan_path(&grid, start, goal, &limits)
-            });
-            let path = match planned {
-                Ok(path) => path,
-                Err(source) if last => return Err(StepError::Navigation { id, source }),
-                Err(e) => {
-                    tracing::warn!("navigation to #{id} failed, planning again: {e}");
-                    continue;
-                }
-            };
+            let path = chosen
+                .and_then(|g| {
+                    goal = Some(g);
+                    plan_path(&grid, start, g, &limits)
+                })
+                .map_err(|source| StepError::Navigation { id, source })?;
             let mut follower = Follower::new(&path.waypoints, &nav.follower)
                 .map_err(|source| StepError::Navigation { id, source })?;
             match drive(
@@ -590,7 +594,7 @@ impl<'a> Executive<'a> {
     /// held object on (in) `id`. The best goal when none can (the step will then say why).
     fn workable_goal(
         &self,
-        map: &crate::memory::map::ObjectMap,
+        mem: &MemoryVoxels,
         id: u32,
         place: Option<PlaceRelation>,
         goals: &[crate::navigation::Goal],
@@ -600,7 +604,21 @@ impl<'a> Executive<'a> {
         if c.pick_base_candidates == 0 {
             return best;
         }
-        let mem = MemoryVoxels::new(map);
+        // The memory as the arm's planners see it, built once for every candidate.
+        let scene = match (place, self.holding.as_ref()) {
+            (None, _) => PickScene::new(mem, id).map(|s| Prepared::Pick(Box::new(s))),
+            (Some(r), Some(h)) => {
+                PlaceScene::new(mem, id, h).map(|s| Prepared::Place(Box::new(s), r, h))
+            }
+            (Some(_), None) => return best,
+        };
+        let scene = match scene {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::debug!(id, "no arm scene for the goal check: {e}");
+                return best;
+            }
+        };
         let ready = self.config.manipulation.ready_joints_rad;
         let mut tried: Vec<Pose2> = Vec::new();
         for g in goals {
@@ -615,14 +633,13 @@ impl<'a> Executive<'a> {
             }
             tried.push(g.pose);
             let map_from_base = map_from_link_base(&g.pose, self.config);
-            let works = match (place, self.holding.as_ref()) {
-                (None, _) => self
-                    .pick_plan(&mem, id, &map_from_base, &ready)
+            let works = match &scene {
+                Prepared::Pick(s) => self
+                    .pick_plan(s, &map_from_base, &ready)
                     .map(|(_, p)| p.is_some()),
-                (Some(r), Some(h)) => self
-                    .place_plan(&mem, h, id, r, &map_from_base, &ready)
+                Prepared::Place(s, r, h) => self
+                    .place_plan(s, h, *r, &map_from_base, &ready)
                     .map(|_| true),
-                (Some(_), None) => Ok(false),
             };
             match works {
                 Ok(true) => {
@@ -787,8 +804,7 @@ impl<'a> Executive<'a> {
     /// motion; the planner's report either way.
     fn pick_plan(
         &self,
-        mem: &MemoryVoxels,
-        id: u32,
+        scene: &PickScene<'_>,
         map_from_base: &Iso3d,
         current: &crate::manipulation::Joints,
     ) -> Result<
@@ -798,6 +814,7 @@ impl<'a> Executive<'a> {
         ),
         StepError,
     > {
+        let (mem, id) = (scene.mem, scene.id);
         let m = &self.config.manipulation;
         let ik = IkSolver::new(&self.arm, &m.ik, m.ready_joints_rad);
         let cc = CollisionChecker::new(&self.arm, &m.collision);
@@ -807,11 +824,8 @@ impl<'a> Executive<'a> {
             config: &m.motion,
             carry: m.ready_joints_rad,
         };
-        let points: &[Point3] = mem.range_of(id).map_or(&[], |r| &mem.points[r]);
-        let scene = mem.obstacles(&[]).map_err(pick_collision(id))?;
-        let without = mem.obstacles(&[id]).map_err(pick_collision(id))?;
-        let mut planned: Option<MotionPlan> = None;
-        let mut last_motion_error = None;
+        let points = mem.points_of(id);
+        let (mut planned, mut last_error) = (None, None);
         let report = plan_grasp_accepting(
             self.config,
             &self.arm,
@@ -819,25 +833,26 @@ impl<'a> Executive<'a> {
             id,
             map_from_base,
             &mut |g: &Grasp| {
-                let held =
-                    match HeldObject::new(points, mem.voxel_size_m, &g.candidate.map_from_tcp) {
-                        Ok(h) => h,
-                        Err(_) => return false,
-                    };
-                match motion.plan_pick(current, g, map_from_base, &scene, &without, held.as_ref()) {
-                    Ok(p) => {
-                        planned = Some(p);
-                        true
-                    }
-                    Err(e) => {
-                        last_motion_error = Some(e);
-                        false
-                    }
-                }
+                let Ok(held) = HeldObject::new(points, mem.voxel_size_m, &g.candidate.map_from_tcp)
+                else {
+                    return false;
+                };
+                keep_motion(
+                    motion.plan_pick(
+                        current,
+                        g,
+                        map_from_base,
+                        &scene.all,
+                        &scene.without,
+                        held.as_ref(),
+                    ),
+                    &mut planned,
+                    &mut last_error,
+                )
             },
         )
         .map_err(JobError::from)?;
-        if let Some(e) = &last_motion_error {
+        if let Some(e) = &last_error {
             tracing::debug!(
                 id,
                 removed = report.removed_motion,
@@ -871,7 +886,8 @@ impl<'a> Executive<'a> {
             .map_or(Pose2::new(0.0, 0.0, 0.0), |o| o.pose);
         let map_from_base = map_from_link_base(&odom, c);
         let current = robot.arm_joints()?;
-        let (report, planned) = self.pick_plan(&mem, id, &map_from_base, &current)?;
+        let scene = PickScene::new(&mem, id)?;
+        let (report, planned) = self.pick_plan(&scene, &map_from_base, &current)?;
         let Some((grasp, plan)) = planned else {
             return Err(StepError::NoGrasp {
                 id,
@@ -879,10 +895,7 @@ impl<'a> Executive<'a> {
                 removed_motion: report.removed_motion,
             });
         };
-        let points: Vec<Point3> = mem
-            .range_of(id)
-            .map(|r| mem.points[r].to_vec())
-            .unwrap_or_default();
+        let points = mem.points_of(id).to_vec();
         let (open, closed) = self.arm.gripper_limits();
         robot.move_gripper(open)?;
         let mut holding_at = None;
@@ -933,31 +946,18 @@ impl<'a> Executive<'a> {
     /// free on the memory.
     fn place_plan(
         &self,
-        mem: &MemoryVoxels,
+        scene: &PlaceScene<'_>,
         h: &Holding,
-        target: u32,
         relation: PlaceRelation,
         map_from_base: &Iso3d,
         current: &crate::manipulation::Joints,
     ) -> Result<MotionPlan, StepError> {
+        let (mem, target) = (scene.mem, scene.target);
         let m = &self.config.manipulation;
-        let rel_name = match relation {
-            PlaceRelation::On => "on",
-            PlaceRelation::Inside => "inside",
-        };
-        let tr = mem.range_of(target).unwrap_or(0..0);
-        let hr = mem.range_of(h.id).unwrap_or(0..0);
-        let others: Vec<Point3> = mem
-            .points
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| !tr.contains(i) && !hr.contains(i))
-            .map(|(_, p)| *p)
-            .collect();
         let req = PlaceRequest {
-            target: &mem.points[tr],
+            target: mem.points_of(target),
             held: &h.points,
-            others: &others,
+            others: &scene.others,
             voxel_size_m: mem.voxel_size_m,
             relation,
             grasp_map_from_tcp: h.grasp.candidate.map_from_tcp,
@@ -971,10 +971,6 @@ impl<'a> Executive<'a> {
         };
         // Where the fingers stopped on the object (the driver's word), for the collision checks.
         let gripper_rad = h.gripper_rad;
-        let obstacles = mem.obstacles(&[h.id]).map_err(|e| StepError::PlaceMotion {
-            target,
-            source: e.into(),
-        })?;
         let held = HeldObject::new(&h.points, mem.voxel_size_m, &h.grasp.candidate.map_from_tcp)
             .map_err(|e| StepError::PlaceMotion {
                 target,
@@ -986,45 +982,39 @@ impl<'a> Executive<'a> {
             config: &m.motion,
             carry: m.ready_joints_rad,
         };
-        let mut planned = None;
-        let mut last_error = None;
+        let obstacles = &scene.without_held;
+        let (mut planned, mut last_error) = (None, None);
         let report = planner
             .plan_accepting(
                 &req,
                 map_from_base,
-                &obstacles,
+                obstacles,
                 gripper_rad,
                 current,
-                &mut |p| match motion.plan_place(
-                    current,
-                    p,
-                    gripper_rad,
-                    map_from_base,
-                    &obstacles,
-                    held.as_ref(),
-                ) {
-                    Ok(plan) => {
-                        planned = Some(plan);
-                        true
-                    }
-                    Err(e) => {
-                        last_error = Some(e);
-                        false
-                    }
+                &mut |p| {
+                    keep_motion(
+                        motion.plan_place(
+                            current,
+                            p,
+                            gripper_rad,
+                            map_from_base,
+                            obstacles,
+                            held.as_ref(),
+                        ),
+                        &mut planned,
+                        &mut last_error,
+                    )
                 },
             )
             .map_err(|source| StepError::PlacePlan { target, source })?;
-        let plan = match (report.best.is_some(), planned, last_error) {
-            (true, Some(plan), _) => plan,
-            (_, _, Some(source)) => return Err(StepError::PlaceMotion { target, source }),
-            _ => {
-                return Err(StepError::NoPlace {
-                    target,
-                    relation: rel_name,
-                });
-            }
-        };
-        Ok(plan)
+        match (report.best.is_some(), planned, last_error) {
+            (true, Some(plan), _) => Ok(plan),
+            (_, _, Some(source)) => Err(StepError::PlaceMotion { target, source }),
+            _ => Err(StepError::NoPlace {
+                target,
+                relation: relation.as_str(),
+            }),
+        }
     }
 
     /// Places the held object on (or in) object `target` from where the base stands (Eq. 13
@@ -1042,14 +1032,10 @@ impl<'a> Executive<'a> {
                 phrase: String::new(),
             });
         };
-        let rel_name = match relation {
-            PlaceRelation::On => "on",
-            PlaceRelation::Inside => "inside",
-        };
         note(
             robot.now_s(),
             State::Placing,
-            format!("#{} {rel_name} #{target}", h.id),
+            format!("#{} {} #{target}", h.id, relation.as_str()),
         );
         let store = Store::open(&self.memory).map_err(JobError::from)?;
         let (map, _) = store.load(None).map_err(JobError::from)?;
@@ -1059,13 +1045,81 @@ impl<'a> Executive<'a> {
             .map_or(Pose2::new(0.0, 0.0, 0.0), |o| o.pose);
         let map_from_base: Iso3d = map_from_link_base(&odom, c);
         let current = robot.arm_joints()?;
-        let plan = self.place_plan(&mem, h, target, relation, &map_from_base, &current)?;
+        let scene = PlaceScene::new(&mem, target, h)?;
+        let plan = self.place_plan(&scene, h, relation, &map_from_base, &current)?;
         let (open, _) = self.arm.gripper_limits();
         for seg in &plan.segments {
             run_segment(robot, seg, open)?;
         }
         self.holding = None;
         Ok(())
+    }
+}
+
+/// The memory as the grasp and pick-motion planners see it, built once however many base
+/// poses are tried: the object picked, the obstacles with every voxel and without its own.
+struct PickScene<'m> {
+    mem: &'m MemoryVoxels,
+    id: u32,
+    all: crate::manipulation::VoxelObstacles,
+    without: crate::manipulation::VoxelObstacles,
+}
+
+impl<'m> PickScene<'m> {
+    fn new(mem: &'m MemoryVoxels, id: u32) -> Result<Self, StepError> {
+        Ok(Self {
+            mem,
+            id,
+            all: mem.obstacles(&[]).map_err(pick_collision(id))?,
+            without: mem.obstacles(&[id]).map_err(pick_collision(id))?,
+        })
+    }
+}
+
+/// The memory as the place planners see it, built once however many base poses are tried:
+/// the receptacle, the obstacles without the held object (its voxels lie where it was
+/// picked), and every voxel but the receptacle's and the held object's (the free-spot check).
+struct PlaceScene<'m> {
+    mem: &'m MemoryVoxels,
+    target: u32,
+    without_held: crate::manipulation::VoxelObstacles,
+    others: Vec<Point3>,
+}
+
+impl<'m> PlaceScene<'m> {
+    fn new(mem: &'m MemoryVoxels, target: u32, held: &Holding) -> Result<Self, StepError> {
+        Ok(Self {
+            mem,
+            target,
+            without_held: mem
+                .obstacles(&[held.id])
+                .map_err(|e| StepError::PlaceMotion {
+                    target,
+                    source: e.into(),
+                })?,
+            others: mem.points_except(&[target, held.id]),
+        })
+    }
+}
+
+/// What a goal check plans on.
+enum Prepared<'m, 'h> {
+    Pick(Box<PickScene<'m>>),
+    Place(Box<PlaceScene<'m>>, PlaceRelation, &'h Holding),
+}
+
+/// A planner's accept hook for a whole motion: keeps the first that plans (and accepts its
+/// candidate), else remembers the error for the report.
+fn keep_motion<T, E>(r: Result<T, E>, kept: &mut Option<T>, last_error: &mut Option<E>) -> bool {
+    match r {
+        Ok(p) => {
+            *kept = Some(p);
+            true
+        }
+        Err(e) => {
+            *last_error = Some(e);
+            false
+        }
     }
 }
 

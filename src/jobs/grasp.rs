@@ -126,6 +126,20 @@ impl MemoryVoxels {
             .map(|&(_, _, a, b)| a..b)
     }
 
+    /// Object `id`'s voxel centres (none for an id the memory does not hold).
+    pub fn points_of(&self, id: u32) -> &[Point3] {
+        self.range_of(id).map_or(&[], |r| &self.points[r])
+    }
+
+    /// Every voxel centre but those of the objects `except`.
+    pub fn points_except(&self, except: &[u32]) -> Vec<Point3> {
+        self.objects
+            .iter()
+            .filter(|o| !except.contains(&o.0))
+            .flat_map(|&(_, _, a, b)| self.points[a..b].iter().copied())
+            .collect()
+    }
+
     /// The object of the class `phrase` names with the most voxels (lowest id on ties).
     pub fn find(&self, phrase: &str) -> Result<u32, GraspJobError> {
         let class = class_of_phrase(phrase);
@@ -237,11 +251,10 @@ pub fn base_beside(
     id: u32,
     config: &Config,
 ) -> Result<Pose2, GraspJobError> {
-    let range = mem.range_of(id).unwrap_or(0..0);
     select_goal(
         grid,
         start,
-        &mem.points[range],
+        mem.points_of(id),
         None,
         &config.navigation,
         &SearchLimits::unlimited(),
@@ -272,8 +285,7 @@ pub fn plan_grasp_accepting(
     map_from_base: &Iso3d,
     accept: &mut dyn FnMut(&crate::manipulation::Grasp) -> bool,
 ) -> Result<GraspReport, GraspJobError> {
-    let range = mem.range_of(id).unwrap_or(0..0);
-    let points = &mem.points[range];
+    let points = mem.points_of(id);
     let normals = estimate_normals(points, &config.normals)
         .map_err(|reason| GraspJobError::Normals { id, reason })?;
     let m = &config.manipulation;
@@ -534,21 +546,10 @@ pub fn place_job(config: &Config, opts: &PlaceOptions) -> Result<PlaceOutput, Jo
         collision: &cc,
         config: &m.place,
     };
-    let (tr, hr) = (
-        l.mem.range_of(target).unwrap_or(0..0),
-        l.mem.range_of(held).unwrap_or(0..0),
-    );
-    let others: Vec<Point3> = l
-        .mem
-        .points
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| !tr.contains(i) && !hr.contains(i))
-        .map(|(_, p)| *p)
-        .collect();
+    let others = l.mem.points_except(&[target, held]);
     let req = PlaceRequest {
-        target: &l.mem.points[tr],
-        held: &l.mem.points[hr],
+        target: l.mem.points_of(target),
+        held: l.mem.points_of(held),
         others: &others,
         voxel_size_m: l.mem.voxel_size_m,
         relation: opts.relation,
@@ -567,10 +568,7 @@ pub fn place_job(config: &Config, opts: &PlaceOptions) -> Result<PlaceOutput, Jo
         )
         .map_err(GraspJobError::from)?;
     let place = report.best.as_ref().map(|p| PlaceOut {
-        relation: match opts.relation {
-            PlaceRelation::On => "on",
-            PlaceRelation::Inside => "inside",
-        },
+        relation: opts.relation.as_str(),
         joints: p.joints.to_vec(),
         pose_map: PoseXyzw::from_iso(&p.place.map_from_tcp),
         pose_link_base: PoseXyzw::from_iso(&p.base_from_tcp),

@@ -180,8 +180,20 @@ pub fn memory_view(
     store: &Store,
     map: &ObjectMap,
 ) -> Result<(MemoryView, Option<Iso3>), JobError> {
-    let mut view = MemoryView::new(f64::from(map.voxel_size));
+    let (mut view, last) = floor_view(config, store, map)?;
     view.add_objects(map.objects.values());
+    Ok((view, last))
+}
+
+/// The grid input of the keyframes alone (the floor they saw and stood on), with the pose of
+/// the last one: what every version of a memory shares (keyframes come with the build), so a
+/// long-running caller reads `keyframes.mcap` once.
+pub fn floor_view(
+    config: &Config,
+    store: &Store,
+    map: &ObjectMap,
+) -> Result<(MemoryView, Option<Iso3>), JobError> {
+    let mut view = MemoryView::new(f64::from(map.voxel_size));
     // The keyframes bag sits beside the SQLite file in the memory folder.
     let keyframes_path = store
         .path()

@@ -22,6 +22,16 @@ pub enum PlaceRelation {
     Inside,
 }
 
+impl PlaceRelation {
+    /// The scene-graph word: `on`, `inside`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlaceRelation::On => "on",
+            PlaceRelation::Inside => "inside",
+        }
+    }
+}
+
 /// Inputs of a place, all in `map`, voxel centres as the memory stores them.
 #[derive(Clone, Copy, Debug)]
 pub struct PlaceRequest<'a> {

@@ -175,6 +175,10 @@ fn a_cancelled_task_stops_before_moving() {
     let dir = tempfile::tempdir().expect("tempdir");
     let (config, memory, mut robot) = setup(dir.path());
     let start = robot.true_base();
+    // The arm away from the ready pose: the cancel must bring it back.
+    let mut away = config.manipulation.ready_joints_rad;
+    away[0] += 0.5;
+    robot.move_arm(&[away]).expect("move");
     let mut exec = Executive::new(&config, &memory, true).expect("executive");
     let outcome = exec.run_task(
         &mut robot,
@@ -187,7 +191,13 @@ fn a_cancelled_task_stops_before_moving() {
     );
     assert!(!outcome.done);
     assert_eq!(outcome.error.map(|e| e.0).as_deref(), Some("cancelled"));
-    assert_eq!(robot.true_base(), start);
+    // The base stood still while the arm moved (time passed: the pose may differ in its
+    // last bit, as the simulation integrates a standing base).
+    let end = robot.true_base();
+    assert!(
+        end.distance(&start) < 1e-9 && (end.yaw - start.yaw).abs() < 1e-9,
+        "{end:?} {start:?}"
+    );
     assert_eq!(
         robot.arm_joints().expect("joints"),
         config.manipulation.ready_joints_rad,

@@ -190,8 +190,10 @@ fn run_tasks(memory: &Path, config: &Path) -> TestResult {
             .iter()
             .any(|e| e["task"] == "task-3" && e["state"] == "planning")
     );
-    // Task 2 was cancelled, unless it failed on its own before the cancel was read.
+    // Task 2 was cancelled: the cancel arrives during its first navigation, and its wrist
+    // views and update (next state changes) come before any step that could end it.
     assert_eq!(t2["state"], "failed", "{t2}");
+    assert_eq!(t2["detail"], "cancelled", "{t2}");
     // Every event is one JSON object of the documented shape.
     for e in &events {
         assert!(e["task"].is_string() && e["state"].is_string() && e["detail"].is_string());
