@@ -129,6 +129,8 @@ pub enum StepError {
     Robot(#[from] RobotError),
     #[error(transparent)]
     Job(Box<JobError>),
+    #[error("no odometry from the base: where the robot stands is not known")]
+    NoOdometry,
     #[error("cancelled")]
     Cancelled,
 }
@@ -156,6 +158,7 @@ impl StepError {
             StepError::PlacePlan { .. } => "place_plan",
             StepError::Robot(_) => "robot",
             StepError::Job(_) => "memory",
+            StepError::NoOdometry => "no_odometry",
             StepError::Cancelled => "cancelled",
         }
     }
@@ -524,13 +527,7 @@ impl<'a> Executive<'a> {
         loop {
             tries += 1;
             let last = tries > self.config.executive.max_replans;
-            let Some(odom) = robot.odometry()? else {
-                return Err(StepError::Drive {
-                    id,
-                    source: DriveError::NoOdometry { waited_s: 0.0 },
-                });
-            };
-            let at = odom.pose;
+            let at = base_pose(robot)?;
             let start = crate::jobs::navigate::nearest_free(&grid, at, START_SNAP_M).unwrap_or(at);
             note(
                 robot.now_s(),
@@ -688,9 +685,7 @@ impl<'a> Executive<'a> {
         for q in &poses {
             robot.move_arm(&[*q])?;
             let mut f = robot.capture()?;
-            let odom = robot
-                .odometry()?
-                .map_or(Pose2::new(0.0, 0.0, 0.0), |o| o.pose);
+            let odom = base_pose(robot)?;
             let map_from_tcp =
                 map_from_link_base(&odom, c) * self.arm.fk(q, crate::manipulation::Frame::Tcp);
             observe::cut_out_tool(&mut f, &map_from_tcp, radius);
@@ -881,9 +876,7 @@ impl<'a> Executive<'a> {
         let store = Store::open(&self.memory).map_err(JobError::from)?;
         let (map, _) = store.load(None).map_err(JobError::from)?;
         let mem = MemoryVoxels::new(&map);
-        let odom = robot
-            .odometry()?
-            .map_or(Pose2::new(0.0, 0.0, 0.0), |o| o.pose);
+        let odom = base_pose(robot)?;
         let map_from_base = map_from_link_base(&odom, c);
         let current = robot.arm_joints()?;
         let scene = PickScene::new(&mem, id)?;
@@ -1040,9 +1033,7 @@ impl<'a> Executive<'a> {
         let store = Store::open(&self.memory).map_err(JobError::from)?;
         let (map, _) = store.load(None).map_err(JobError::from)?;
         let mem = MemoryVoxels::new(&map);
-        let odom = robot
-            .odometry()?
-            .map_or(Pose2::new(0.0, 0.0, 0.0), |o| o.pose);
+        let odom = base_pose(robot)?;
         let map_from_base: Iso3d = map_from_link_base(&odom, c);
         let current = robot.arm_joints()?;
         let scene = PlaceScene::new(&mem, target, h)?;
@@ -1123,6 +1114,12 @@ fn keep_motion<T, E>(r: Result<T, E>, kept: &mut Option<T>, last_error: &mut Opt
     }
 }
 
+/// Where the base stands (its newest odometry), or a typed failure when none has come: an arm
+/// motion planned from a guessed base pose would be planned in the wrong place.
+fn base_pose<R: Robot + ?Sized>(robot: &mut R) -> Result<Pose2, StepError> {
+    Ok(robot.odometry()?.ok_or(StepError::NoOdometry)?.pose)
+}
+
 /// What the goal of a navigation must allow the arm to do next.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum GoalCheck {
@@ -1186,4 +1183,55 @@ fn load_head(
     })?;
     let (map, graph) = store.load(Some(from)).map_err(JobError::from)?;
     Ok((from, map, graph))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::RgbdFrame;
+    use crate::manipulation::Joints;
+    use crate::navigation::Twist;
+    use crate::robot::{Base, Odometry};
+
+    /// A robot whose base has sent no odometry yet.
+    struct Silent;
+
+    impl Base for Silent {
+        fn now_s(&self) -> f64 {
+            0.0
+        }
+        fn odometry(&mut self) -> Result<Option<Odometry>, RobotError> {
+            Ok(None)
+        }
+        fn command(&mut self, _: Twist) -> Result<(), RobotError> {
+            Ok(())
+        }
+        fn wait_until(&mut self, _: f64) -> Result<(), RobotError> {
+            Ok(())
+        }
+    }
+
+    impl Robot for Silent {
+        fn arm_joints(&mut self) -> Result<Joints, RobotError> {
+            Ok([0.0; 6])
+        }
+        fn move_arm(&mut self, _: &[Joints]) -> Result<(), RobotError> {
+            Ok(())
+        }
+        fn gripper_rad(&mut self) -> Result<f64, RobotError> {
+            Ok(0.0)
+        }
+        fn move_gripper(&mut self, t: f64) -> Result<f64, RobotError> {
+            Ok(t)
+        }
+        fn capture(&mut self) -> Result<RgbdFrame, RobotError> {
+            Err(RobotError::Sim("no camera".to_string()))
+        }
+    }
+
+    #[test]
+    fn no_odometry_is_a_typed_failure_not_a_pose_at_the_origin() {
+        let e = base_pose(&mut Silent).expect_err("no odometry");
+        assert_eq!(e.kind(), "no_odometry");
+    }
 }
