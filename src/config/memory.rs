@@ -362,6 +362,12 @@ pub struct UpdateConfig {
     /// Pixels of margin around a voxel's projected footprint searched for the observed depth
     /// (the visibility test: a voxel is contradicted only if every nearby pixel sees behind it).
     pub window_margin_px: u32,
+    /// Let a voxel's own footprint overrule the margin at a depth edge: when every pixel of
+    /// the voxel's projected cube (no margin) sees more than `delta_z_m` behind it, the voxel
+    /// is contradicted even though a nearer surface lies in the margin. The margin shields a
+    /// silhouette voxel from sub-pixel error; it also shields the stale half of an object
+    /// that moved by less than its size, which borders the object's new place in the image.
+    pub footprint_see_through: bool,
     /// A new object of the same class as a removed one takes back its id (it moved) when their
     /// visual + text similarity (Eq. 6 without geometry, in [0, 1]) reaches this.
     pub reidentify_similarity: f32,
@@ -424,6 +430,7 @@ impl Default for UpdateConfig {
             max_contradicted_fraction: 0.5,
             max_removed_fraction: 0.3,
             window_margin_px: 1,
+            footprint_see_through: true,
             reidentify_similarity: 0.9,
             report_moved_shift_m: 0.05,
             report_moved_vanished_share: 0.35,

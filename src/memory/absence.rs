@@ -134,8 +134,9 @@ fn add_footprint(
     }
 }
 
-/// Whether a mask covers any pixel of the voxel's footprint (plus the visibility margin): the
-/// voxel's projection is off by a fraction of a pixel at a mask's border.
+/// Whether a mask covers any pixel of the voxel's footprint (plus the visibility margin: the
+/// voxel's projection is off by a fraction of a pixel at a mask's border) where the surface
+/// seen may be the voxel's own, not one behind it.
 fn under_a_mask(
     view: &View<'_>,
     camera_from_map: &Iso3,
@@ -157,7 +158,18 @@ fn under_a_mask(
     let (u0, v0) = ((uv.x + 0.5).floor() as i64, (uv.y + 0.5).floor() as i64);
     for v in (v0 - r).max(0)..=(v0 + r).min(cam.height as i64 - 1) {
         for u in (u0 - r).max(0)..=(u0 + r).min(cam.width as i64 - 1) {
-            if masks.iter().any(|d| d.mask.contains(u as u32, v as u32)) {
+            if !masks.iter().any(|d| d.mask.contains(u as u32, v as u32)) {
+                continue;
+            }
+            // A masked pixel whose surface lies beyond the voxel by more than Eq. 12's δ_z
+            // shows an object of the class *behind* the voxel's place, seen through it (a pen
+            // moved along its length, seen end on: the old tail's pixels show the pen's new
+            // place behind it). It covers the voxel only when its surface may be the voxel's.
+            let seen_through = view
+                .depth
+                .get(u as u32, v as u32)
+                .is_some_and(|d| d > p.z + cfg.delta_z_m);
+            if !seen_through {
                 return true;
             }
         }

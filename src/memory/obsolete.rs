@@ -87,6 +87,9 @@ struct Observation {
     /// around the voxel's own pixel lies, unbiased by the window's nearest pixel.
     mean: Real,
     smooth: bool,
+    /// The nearest depth over the voxel's own footprint (its projected cube, no margin), when
+    /// every pixel there is valid.
+    footprint_nearest: Option<Real>,
     u0: i64,
     v0: i64,
     radius: i64,
@@ -112,21 +115,34 @@ fn observe(
         return None;
     }
     // Visibility window: the pixels the voxel's cube covers, plus a margin.
-    let radius =
-        (cam.fx.max(cam.fy) * 0.5 * voxel_size / z).ceil() as i64 + cfg.window_margin_px as i64;
+    let half_px = cam.fx.max(cam.fy) * 0.5 * voxel_size / z;
+    let radius = half_px.ceil() as i64 + cfg.window_margin_px as i64;
+    // The voxel's own footprint: at least the 3 x 3 pixels around its centre.
+    let core = (half_px.floor() as i64).max(1);
     let mut nearest = Real::INFINITY;
+    let (mut core_nearest, mut core_complete) = (Real::INFINITY, true);
     let (mut n_valid, mut n_pixels, mut sum_inv) = (0usize, 0usize, 0.0 as Real);
     for v in (v0 - radius).max(0)..=(v0 + radius).min(h - 1) {
         for u in (u0 - radius).max(0)..=(u0 + radius).min(w - 1) {
             n_pixels += 1;
+            let in_core = (u - u0).abs() <= core && (v - v0).abs() <= core;
             // Eq. 10: the observed depth there.
-            if let Some(d) = view.depth.get(u as u32, v as u32) {
-                nearest = nearest.min(d);
-                sum_inv += 1.0 / d;
-                n_valid += 1;
+            match view.depth.get(u as u32, v as u32) {
+                Some(d) => {
+                    nearest = nearest.min(d);
+                    sum_inv += 1.0 / d;
+                    n_valid += 1;
+                    if in_core {
+                        core_nearest = core_nearest.min(d);
+                    }
+                }
+                None if in_core => core_complete = false,
+                None => {}
             }
         }
     }
+    // A footprint cut by the image border is not the whole footprint.
+    core_complete &= u0 - core >= 0 && v0 - core >= 0 && u0 + core < w && v0 + core < h;
     if n_valid == 0 {
         return None;
     }
@@ -147,6 +163,7 @@ fn observe(
         observed,
         mean,
         smooth,
+        footprint_nearest: core_complete.then_some(core_nearest),
         u0,
         v0,
         radius,
@@ -186,6 +203,7 @@ pub fn judge(
         observed,
         smooth,
         mean: _,
+        footprint_nearest,
         u0,
         v0,
         radius,
@@ -194,6 +212,15 @@ pub fn judge(
         return Verdict::Unseen;
     };
     let cam = view.camera;
+    // Eq. 12's first rule on the voxel's own pixels: at a depth edge the window's nearest
+    // pixel may be another surface beside the voxel (the new place of the object it belonged
+    // to); every pixel of its footprint seeing far behind it is seeing through it.
+    if cfg.footprint_see_through
+        && !smooth
+        && footprint_nearest.is_some_and(|d| d > z + cfg.delta_z_m)
+    {
+        return Verdict::Contradicted;
+    }
     if observed < z - cfg.delta_z_m {
         // A surface in front of the voxel hides it.
         return Verdict::Unseen;
@@ -495,6 +522,49 @@ mod tests {
         let report = find_obsolete(front.clone(), &[view], S, &cfg);
         assert_eq!(report.obsolete_voxels(), 0);
         assert_eq!(report.visible.get(&3), Some(&front.len()));
+    }
+
+    #[test]
+    fn a_stale_voxel_beside_a_nearer_surface_is_judged_by_its_own_footprint() {
+        // A surface at 1.5 m now fills the pixels from u = 160 rightwards, the wall at 3 m the
+        // rest. A voxel stored at 1.5 m whose projection lies 3 px left of that edge (u 157)
+        // has the surface in its window's margin, so the window's nearest pixel passes for it;
+        // the 3 x 3 pixels of its own footprint all see the wall: it is seen through.
+        let cam = camera();
+        let rgb = RgbImage::new(cam.width, cam.height);
+        let depth = depth_image(3.0, Some((160..200, 100..140, 1.5)));
+        let view = View {
+            camera: &cam,
+            map_from_camera: map_from_camera(),
+            depth: &depth,
+            rgb: &rgb,
+        };
+        let cfm = view.map_from_camera.inverse();
+        let cfg = UpdateConfig::default();
+        // Map y = 1 cm projects to u = 159.5 - 385 x 0.01 / 1.5 = 156.9.
+        let beside = Point3::new(1.5, 0.01, 0.0);
+        assert_eq!(
+            judge(&view, &cfm, &beside, &[0.0; 3], S, &cfg),
+            Verdict::Contradicted
+        );
+        // On the edge (u 159.5) and on the surface (u 162) the footprint holds the surface.
+        for y in [0.0, -0.01] {
+            let on = Point3::new(1.5, y, 0.0);
+            assert_eq!(
+                judge(&view, &cfm, &on, &[0.0; 3], S, &cfg),
+                Verdict::Confirmed,
+                "y = {y}"
+            );
+        }
+        // Without the rule the margin's nearest pixel keeps the stale voxel.
+        let margin_only = UpdateConfig {
+            footprint_see_through: false,
+            ..cfg
+        };
+        assert_eq!(
+            judge(&view, &cfm, &beside, &[0.0; 3], S, &margin_only),
+            Verdict::Confirmed
+        );
     }
 
     /// A table top 0.2 m below the camera, seen at about 7 degrees at 1.5 m: a phone that lay

@@ -857,8 +857,10 @@ fn an_item_moved_by_its_own_width_leaves_no_hidden_back_behind() -> Result<(), U
     assert_eq!(mugs.len(), 1, "{report:?}");
     assert_eq!(mugs[0].id, 2, "{report:?}");
     assert_eq!(old_back(mugs[0]), 0, "{report:?}");
-    // Without the rule (no object is ever seen enough), the hidden back stays.
+    // Without the rule (no object is ever seen enough), the hidden back stays, unless the
+    // footprint rule sees through the part of it that borders the new place in the image.
     config.update.remove_seen_min_share = 1.0;
+    config.update.footprint_see_through = false;
     let (next, _, report) =
         update_map(&map, &graph, &frames_of(&images, &cam, 0.0), &config, false)?;
     let stale: usize = next
@@ -869,4 +871,104 @@ fn an_item_moved_by_its_own_width_leaves_no_hidden_back_behind() -> Result<(), U
         .sum();
     assert!(stale > 0, "{report:?}");
     Ok(())
+}
+
+#[test]
+fn an_item_moved_by_less_than_its_depth_leaves_no_rim_behind() -> Result<(), UpdateError> {
+    // A low box on the floor moves 6 cm towards the camera, less than its 16 cm depth. Its
+    // old far rim now lies just beyond its new top in the image: the windows of the rim's
+    // voxels hold the new top, whose nearest pixel passes for them, while each voxel's own
+    // footprint sees the floor behind it. Seeds 17 and 104 of `dovsg eval` (a bowl moved
+    // 8 cm, a box 5 cm, each kept a crescent of its old place). Absence in plain view is off
+    // here, to read Eq. 12 alone.
+    let bowl = |x: i32| Block {
+        class: "bowl",
+        lo: [x, -8, 0],
+        hi: [x + 16, 8, 6],
+        rgb: [200, 60, 40],
+    };
+    let (map, graph) = map_of(&[bowl(170)]);
+    let now = [bowl(164)];
+    let cam = camera();
+    let images: Vec<Rendered> = (0..3).map(|_| render(&now, 0.0)).collect();
+    // The old top beyond the new far edge (x 179).
+    let rim = |next: &ObjectMap, from: i32| -> usize {
+        next.objects
+            .values()
+            .filter(|o| o.class == "bowl")
+            .map(|o| {
+                o.voxels
+                    .keys()
+                    .filter(|k| k[0] >= from && k[2] == 5)
+                    .count()
+            })
+            .sum()
+    };
+    let mut config = Config::default();
+    config.update.absence_min_views = 0;
+    let (with, _, report) =
+        update_map(&map, &graph, &frames_of(&images, &cam, 0.0), &config, false)?;
+    config.update.footprint_see_through = false;
+    let (without, _, report_off) =
+        update_map(&map, &graph, &frames_of(&images, &cam, 0.0), &config, false)?;
+    // Two voxels beyond the new far edge and more, the footprint rule clears the old top;
+    // nearer, a voxel's footprint holds the new top too, and nothing can tell.
+    assert_eq!(rim(&with, 183), 0, "{report:?}");
+    assert!(rim(&without, 183) > 0, "{report_off:?}");
+    for from in 180..183 {
+        assert!(rim(&with, from) < rim(&without, from), "x >= {from}");
+    }
+    // The new place is mapped: its near face (x = 164) is in the bowl, which keeps its id.
+    let bowls: Vec<&MapObject> = with
+        .objects
+        .values()
+        .filter(|o| o.class == "bowl")
+        .collect();
+    assert_eq!(bowls.len(), 1, "{report:?}");
+    assert_eq!(bowls[0].id, 1, "{report:?}");
+    assert!(bowls[0].voxels.keys().any(|k| k[0] == 164), "{report:?}");
+    Ok(())
+}
+
+#[test]
+fn a_mask_seen_through_a_voxel_does_not_cover_it() {
+    // A pen lying along the view moved 6 cm away from the camera, seen at 15 degrees: the
+    // pixels of its old near end show the pen's new place behind it, so
+    // they are inside a pen mask. What that mask shows lies beyond the voxels, not at them:
+    // the old end is absent. Seed 9 of `dovsg eval`, nudge level.
+    // A fat pen: 4 cm wide, so that 1.8 m away it covers the pixels a detector keeps.
+    let pen = |x: i32| Block {
+        class: "pen",
+        lo: [x, -2, 64],
+        hi: [x + 14, 2, 66],
+        rgb: [240, 150, 170],
+    };
+    let old = pen(170).object(2);
+    let now = [table(), pen(176)];
+    let cam = camera();
+    let images: Vec<Rendered> = (0..3).map(|_| render(&now, 0.0)).collect();
+    let views = views_of(&images, &cam, 0.0);
+    let dets: Vec<&[Detection]> = images.iter().map(|i| i.2.as_slice()).collect();
+    assert!(
+        dets[0].iter().any(|d| d.class_name == "pen"),
+        "the pen is seen"
+    );
+    let cfg = UpdateConfig::default();
+    let absent = find_absent([&old], &views, &dets, S, 25, &cfg);
+    let gone = absent.get(&2).cloned().unwrap_or_default();
+    // The old near end's top layer (x 170-173, two voxels clear of the new place) is absent.
+    let near_end: Vec<VoxelKey> = old
+        .voxels
+        .keys()
+        .filter(|k| k[0] <= 173 && k[2] == 65)
+        .copied()
+        .collect();
+    assert!(!near_end.is_empty());
+    let kept: Vec<&VoxelKey> = near_end.iter().filter(|k| !gone.contains(*k)).collect();
+    assert!(kept.is_empty(), "still covered: {kept:?}");
+    // Where the pen lies now, its voxels are covered.
+    assert!(
+        gone.iter().all(|k| k[0] < 176),
+        "the new place is not absent: {gone:?}"
+    );
 }
