@@ -368,6 +368,10 @@ pub struct UpdateConfig {
     /// silhouette voxel from sub-pixel error; it also shields the stale half of an object
     /// that moved by less than its size, which borders the object's new place in the image.
     pub footprint_see_through: bool,
+    /// The footprint rule reads only voxels whose stored surface (the normal of their
+    /// object's voxels around them) is seen at most this far from head on, degrees: past a
+    /// face seen edge on, the footprint sees what lies behind its outer voxel layer.
+    pub footprint_max_incidence_deg: f32,
     /// A new object of the same class as a removed one takes back its id (it moved) when their
     /// visual + text similarity (Eq. 6 without geometry, in [0, 1]) reaches this.
     pub reidentify_similarity: f32,
@@ -431,6 +435,7 @@ impl Default for UpdateConfig {
             max_removed_fraction: 0.3,
             window_margin_px: 1,
             footprint_see_through: true,
+            footprint_max_incidence_deg: 75.0,
             reidentify_similarity: 0.9,
             report_moved_shift_m: 0.05,
             report_moved_vanished_share: 0.35,
@@ -493,6 +498,12 @@ impl UpdateConfig {
             1.0,
         )?;
         in_range("update.window_margin_px", self.window_margin_px, 0.0, 20.0)?;
+        in_range(
+            "update.footprint_max_incidence_deg",
+            self.footprint_max_incidence_deg,
+            0.0,
+            89.0,
+        )?;
         in_range(
             "update.reidentify_similarity",
             self.reidentify_similarity,

@@ -10,7 +10,7 @@ use crate::config::UpdateConfig;
 use crate::geometry::camera::Pinhole;
 use crate::geometry::image::{DepthImage, RgbImage};
 use crate::geometry::math::{Iso3, Point3, Real, Vec3};
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, HashSet};
 
 use crate::geometry::voxel::VoxelKey;
 
@@ -188,7 +188,8 @@ pub fn in_plain_view(
         .is_some_and(|o| o.mean >= o.z - occlusion_m)
 }
 
-/// Judges one voxel in one view (Eq. 8-12).
+/// Judges one voxel in one view (Eq. 8-12). `surface_normal` gives the unit normal of the
+/// stored surface at the voxel (map frame), asked for only when the footprint rule would fire.
 pub fn judge(
     view: &View<'_>,
     camera_from_map: &Iso3,
@@ -196,6 +197,7 @@ pub fn judge(
     color: &[Real; 3],
     voxel_size: Real,
     cfg: &UpdateConfig,
+    surface_normal: &dyn Fn() -> Option<Vec3>,
 ) -> Verdict {
     let Some(Observation {
         p_cam,
@@ -212,12 +214,21 @@ pub fn judge(
         return Verdict::Unseen;
     };
     let cam = view.camera;
+    let half_diagonal = 0.5 * (3.0 as Real).sqrt() * voxel_size;
     // Eq. 12's first rule on the voxel's own pixels: at a depth edge the window's nearest
     // pixel may be another surface beside the voxel (the new place of the object it belonged
-    // to); every pixel of its footprint seeing far behind it is seeing through it.
+    // to); every pixel of its footprint seeing far behind it is seeing through it. Only where
+    // the stored surface at the voxel (`surface_normal`, map frame) faces the camera: a face
+    // seen edge on lies centimetres behind its own outer voxel layer along the ray, and a
+    // ray that grazes it past its end sees what lies beyond.
     if cfg.footprint_see_through
         && !smooth
         && footprint_nearest.is_some_and(|d| d > z + cfg.delta_z_m)
+        && surface_normal().is_some_and(|n| {
+            let ray =
+                (centre_map - Point3::from(view.map_from_camera.translation.vector)).normalize();
+            ray.dot(&n).abs() >= cfg.footprint_max_incidence_deg.to_radians().cos()
+        })
     {
         return Verdict::Contradicted;
     }
@@ -237,9 +248,7 @@ pub fn judge(
         // The window's mean is the surface at the centre pixel (not at the voxel's sub-pixel
         // projection: at a grazing view half a pixel is centimetres of depth).
         let on_surface = cam.back_project(u0 as Real, v0 as Real, observed);
-        normal.is_none_or(|n| {
-            (n.dot(&(on_surface - p_cam))).abs() > 0.5 * (3.0 as Real).sqrt() * voxel_size
-        })
+        normal.is_none_or(|n| (n.dot(&(on_surface - p_cam))).abs() > half_diagonal)
     };
     if behind > cfg.delta_z_m && off_surface {
         return Verdict::Contradicted; // Eq. 12, first rule
@@ -301,6 +310,37 @@ fn locally_planar(view: &View<'_>, u0: i64, v0: i64, r: i64, tol_m: Real) -> boo
     })
 }
 
+/// The normal of the stored surface at a voxel: the direction of least spread of its
+/// object's voxels within two voxels (keys, so unitless); `None` with fewer than 6 of them or
+/// where they do not lie in one plane (spread across it over a quarter of the spread along).
+fn stored_normal(stored: &HashSet<(u32, VoxelKey)>, voxel: &StoredVoxel) -> Option<Vec3> {
+    let mut points = Vec::new();
+    for dx in -2..=2 {
+        for dy in -2..=2 {
+            for dz in -2..=2 {
+                let k = [voxel.key[0] + dx, voxel.key[1] + dy, voxel.key[2] + dz];
+                if stored.contains(&(voxel.object, k)) {
+                    points.push(Vec3::new(dx as Real, dy as Real, dz as Real));
+                }
+            }
+        }
+    }
+    if points.len() < 6 {
+        return None;
+    }
+    let mean = points.iter().sum::<Vec3>() / points.len() as Real;
+    let cov = points
+        .iter()
+        .map(|p| (p - mean) * (p - mean).transpose())
+        .sum::<nalgebra::Matrix3<Real>>();
+    let eigen = nalgebra::SymmetricEigen::new(cov);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
+    // A plane, not a corner or an edge where two faces meet (their normal is neither's).
+    (eigen.eigenvalues[order[0]] <= 0.25 * eigen.eigenvalues[order[1]])
+        .then(|| eigen.eigenvectors.column(order[0]).into_owned())
+}
+
 /// Judges every voxel in every view. A voxel is obsolete when more views contradict it than
 /// confirm it, so one noisy view cannot delete a surface that others still see.
 pub fn find_obsolete(
@@ -311,16 +351,28 @@ pub fn find_obsolete(
 ) -> ObsoleteReport {
     let camera_from_map: Vec<Iso3> = views.iter().map(|v| v.map_from_camera.inverse()).collect();
     let mut report = ObsoleteReport::default();
-    for voxel in voxels {
+    let voxels: Vec<StoredVoxel> = voxels.into_iter().collect();
+    let stored: HashSet<(u32, VoxelKey)> = voxels.iter().map(|v| (v.object, v.key)).collect();
+    for voxel in &voxels {
         *report.total.entry(voxel.object).or_default() += 1;
         let centre = Point3::new(
             voxel.key[0] as Real * voxel_size,
             voxel.key[1] as Real * voxel_size,
             voxel.key[2] as Real * voxel_size,
         );
+        let normal = std::cell::OnceCell::new();
+        let surface_normal = || *normal.get_or_init(|| stored_normal(&stored, voxel));
         let (mut confirmed, mut contradicted) = (0u32, 0u32);
         for (view, cfm) in views.iter().zip(&camera_from_map) {
-            match judge(view, cfm, &centre, &voxel.color, voxel_size, cfg) {
+            match judge(
+                view,
+                cfm,
+                &centre,
+                &voxel.color,
+                voxel_size,
+                cfg,
+                &surface_normal,
+            ) {
                 Verdict::Unseen => {}
                 Verdict::Confirmed => confirmed += 1,
                 Verdict::Contradicted => contradicted += 1,
@@ -489,11 +541,11 @@ mod tests {
         let cfm = view.map_from_camera.inverse();
         let c = Point3::new(1.5, 0.0, 0.0);
         assert_eq!(
-            judge(&view, &cfm, &c, &red.color, S, &cfg),
+            judge(&view, &cfm, &c, &red.color, S, &cfg, &|| None),
             Verdict::Confirmed
         );
         assert_eq!(
-            judge(&view, &cfm, &c, &blue.color, S, &cfg),
+            judge(&view, &cfm, &c, &blue.color, S, &cfg, &|| None),
             Verdict::Contradicted
         );
     }
@@ -541,30 +593,89 @@ mod tests {
         };
         let cfm = view.map_from_camera.inverse();
         let cfg = UpdateConfig::default();
+        // The stored surface faces the camera (its normal along the view, map x).
+        let facing = || Some(Vec3::x());
         // Map y = 1 cm projects to u = 159.5 - 385 x 0.01 / 1.5 = 156.9.
         let beside = Point3::new(1.5, 0.01, 0.0);
         assert_eq!(
-            judge(&view, &cfm, &beside, &[0.0; 3], S, &cfg),
+            judge(&view, &cfm, &beside, &[0.0; 3], S, &cfg, &facing),
             Verdict::Contradicted
         );
         // On the edge (u 159.5) and on the surface (u 162) the footprint holds the surface.
         for y in [0.0, -0.01] {
             let on = Point3::new(1.5, y, 0.0);
             assert_eq!(
-                judge(&view, &cfm, &on, &[0.0; 3], S, &cfg),
+                judge(&view, &cfm, &on, &[0.0; 3], S, &cfg, &facing),
                 Verdict::Confirmed,
                 "y = {y}"
             );
         }
+        // Seen edge on (the stored surface's normal across the ray), it is not read.
+        assert_eq!(
+            judge(
+                &view,
+                &cfm,
+                &beside,
+                &[0.0; 3],
+                S,
+                &cfg,
+                &|| Some(Vec3::y())
+            ),
+            Verdict::Confirmed
+        );
+        // Nor without a stored surface to read.
+        assert_eq!(
+            judge(&view, &cfm, &beside, &[0.0; 3], S, &cfg, &|| None),
+            Verdict::Confirmed
+        );
         // Without the rule the margin's nearest pixel keeps the stale voxel.
         let margin_only = UpdateConfig {
             footprint_see_through: false,
             ..cfg
         };
         assert_eq!(
-            judge(&view, &cfm, &beside, &[0.0; 3], S, &margin_only),
+            judge(&view, &cfm, &beside, &[0.0; 3], S, &margin_only, &facing),
             Verdict::Confirmed
         );
+    }
+
+    #[test]
+    fn the_stored_normal_is_a_planes_and_none_at_a_corner() {
+        let at = |key: VoxelKey| StoredVoxel {
+            object: 1,
+            key,
+            color: [0.0; 3],
+        };
+        // A face of two layers (z 0 and 1), 7 x 7 voxels: its normal is z.
+        let mut stored: HashSet<(u32, VoxelKey)> = HashSet::new();
+        for x in -3..=3 {
+            for y in -3..=3 {
+                for z in 0..2 {
+                    stored.insert((1, [x, y, z]));
+                }
+            }
+        }
+        let n = stored_normal(&stored, &at([0, 0, 0])).expect("a plane");
+        assert!(n.z.abs() > 0.99, "{n:?}");
+        // Another object's voxels are not this one's surface.
+        assert_eq!(
+            stored_normal(
+                &stored,
+                &StoredVoxel {
+                    object: 2,
+                    ..at([0, 0, 0])
+                }
+            ),
+            None
+        );
+        // Where a wall meets the face (x = 0 .. 1 up to z = 6), no one normal.
+        for y in -3..=3 {
+            for z in 0..7 {
+                stored.insert((1, [0, y, z]));
+                stored.insert((1, [1, y, z]));
+            }
+        }
+        assert_eq!(stored_normal(&stored, &at([0, 0, 1])), None);
     }
 
     /// A table top 0.2 m below the camera, seen at about 7 degrees at 1.5 m: a phone that lay

@@ -875,7 +875,7 @@ fn an_item_moved_by_its_own_width_leaves_no_hidden_back_behind() -> Result<(), U
 
 #[test]
 fn an_item_moved_by_less_than_its_depth_leaves_no_rim_behind() -> Result<(), UpdateError> {
-    // A low box on the floor moves 6 cm towards the camera, less than its 16 cm depth. Its
+    // A low box on the floor moves 8 cm towards the camera, less than its 24 cm depth. Its
     // old far rim now lies just beyond its new top in the image: the windows of the rim's
     // voxels hold the new top, whose nearest pixel passes for them, while each voxel's own
     // footprint sees the floor behind it. Seeds 17 and 104 of `dovsg eval` (a bowl moved
@@ -884,14 +884,15 @@ fn an_item_moved_by_less_than_its_depth_leaves_no_rim_behind() -> Result<(), Upd
     let bowl = |x: i32| Block {
         class: "bowl",
         lo: [x, -8, 0],
-        hi: [x + 16, 8, 6],
+        hi: [x + 24, 8, 6],
         rgb: [200, 60, 40],
     };
     let (map, graph) = map_of(&[bowl(170)]);
-    let now = [bowl(164)];
+    let now = [bowl(162)];
     let cam = camera();
     let images: Vec<Rendered> = (0..3).map(|_| render(&now, 0.0)).collect();
-    // The old top beyond the new far edge (x 179).
+    // The old top beyond the new far edge (x 185), away from the side faces (where the top
+    // meets a side, the stored voxels give no one surface and the rule does not read them).
     let rim = |next: &ObjectMap, from: i32| -> usize {
         next.objects
             .values()
@@ -899,7 +900,7 @@ fn an_item_moved_by_less_than_its_depth_leaves_no_rim_behind() -> Result<(), Upd
             .map(|o| {
                 o.voxels
                     .keys()
-                    .filter(|k| k[0] >= from && k[2] == 5)
+                    .filter(|k| k[0] >= from && k[2] == 5 && k[1].abs() <= 4)
                     .count()
             })
             .sum()
@@ -911,14 +912,14 @@ fn an_item_moved_by_less_than_its_depth_leaves_no_rim_behind() -> Result<(), Upd
     config.update.footprint_see_through = false;
     let (without, _, report_off) =
         update_map(&map, &graph, &frames_of(&images, &cam, 0.0), &config, false)?;
-    // Two voxels beyond the new far edge and more, the footprint rule clears the old top;
+    // Three voxels beyond the new far edge and more, the footprint rule clears the old top;
     // nearer, a voxel's footprint holds the new top too, and nothing can tell.
-    assert_eq!(rim(&with, 183), 0, "{report:?}");
-    assert!(rim(&without, 183) > 0, "{report_off:?}");
-    for from in 180..183 {
+    assert_eq!(rim(&with, 189), 0, "{report:?}");
+    assert!(rim(&without, 189) > 0, "{report_off:?}");
+    for from in 186..189 {
         assert!(rim(&with, from) < rim(&without, from), "x >= {from}");
     }
-    // The new place is mapped: its near face (x = 164) is in the bowl, which keeps its id.
+    // The new place is mapped: its near face (x = 162) is in the bowl, which keeps its id.
     let bowls: Vec<&MapObject> = with
         .objects
         .values()
@@ -926,7 +927,7 @@ fn an_item_moved_by_less_than_its_depth_leaves_no_rim_behind() -> Result<(), Upd
         .collect();
     assert_eq!(bowls.len(), 1, "{report:?}");
     assert_eq!(bowls[0].id, 1, "{report:?}");
-    assert!(bowls[0].voxels.keys().any(|k| k[0] == 164), "{report:?}");
+    assert!(bowls[0].voxels.keys().any(|k| k[0] == 162), "{report:?}");
     Ok(())
 }
 
