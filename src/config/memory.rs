@@ -367,6 +367,8 @@ pub struct UpdateConfig {
     /// is contradicted even though a nearer surface lies in the margin. The margin shields a
     /// silhouette voxel from sub-pixel error; it also shields the stale half of an object
     /// that moved by less than its size, which borders the object's new place in the image.
+    /// Off by default: measured on seeds 9, 17 and 101..120 it fixed two moves and lost seed
+    /// 17's handle on an opened door (README, "How an update changes the memory").
     pub footprint_see_through: bool,
     /// The footprint rule reads only voxels whose stored surface (the normal of their
     /// object's voxels around them) is seen at most this far from head on, degrees: past a
@@ -434,7 +436,7 @@ impl Default for UpdateConfig {
             max_contradicted_fraction: 0.5,
             max_removed_fraction: 0.3,
             window_margin_px: 1,
-            footprint_see_through: true,
+            footprint_see_through: false,
             footprint_max_incidence_deg: 75.0,
             reidentify_similarity: 0.9,
             report_moved_shift_m: 0.05,

@@ -592,7 +592,10 @@ mod tests {
             rgb: &rgb,
         };
         let cfm = view.map_from_camera.inverse();
-        let cfg = UpdateConfig::default();
+        let cfg = UpdateConfig {
+            footprint_see_through: true,
+            ..UpdateConfig::default()
+        };
         // The stored surface faces the camera (its normal along the view, map x).
         let facing = || Some(Vec3::x());
         // Map y = 1 cm projects to u = 159.5 - 385 x 0.01 / 1.5 = 156.9.

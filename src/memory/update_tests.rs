@@ -880,7 +880,7 @@ fn an_item_moved_by_less_than_its_depth_leaves_no_rim_behind() -> Result<(), Upd
     // voxels hold the new top, whose nearest pixel passes for them, while each voxel's own
     // footprint sees the floor behind it. Seeds 17 and 104 of `dovsg eval` (a bowl moved
     // 8 cm, a box 5 cm, each kept a crescent of its old place). Absence in plain view is off
-    // here, to read Eq. 12 alone.
+    // here and the footprint rule on (it is off by default), to read Eq. 12 alone.
     let bowl = |x: i32| Block {
         class: "bowl",
         lo: [x, -8, 0],
@@ -907,6 +907,7 @@ fn an_item_moved_by_less_than_its_depth_leaves_no_rim_behind() -> Result<(), Upd
     };
     let mut config = Config::default();
     config.update.absence_min_views = 0;
+    config.update.footprint_see_through = true;
     let (with, _, report) =
         update_map(&map, &graph, &frames_of(&images, &cam, 0.0), &config, false)?;
     config.update.footprint_see_through = false;

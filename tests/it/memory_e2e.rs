@@ -146,14 +146,14 @@ fn memory_digest(memory: &Path) -> String {
 /// image features changed, both scene graphs kept every byte; and for issue 18, when the store
 /// began to record the world frame and each version's summary its frames, frames lost,
 /// recovery and whether it was forced: only `memory.sqlite` changed; and again for issue 11,
-/// when a mask seen through a voxel stopped covering it and the footprint rule began to read
-/// a voxel's own pixels at a depth edge: the update's voxels changed). The
+/// when a mask seen through a voxel stopped covering it: the update's voxels changed, its
+/// scene graph kept every byte). The
 /// bags are named relative to the homes' folder because the store records the bag's
 /// path as given.
 #[test]
 fn memory_matches_the_digest_made_before_the_layout_move() {
     const BUILD: &str = "memory.sqlite:3416064:b3e5f185 keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:14799:67b279c8";
-    const UPDATE: &str = "memory.sqlite:5468160:8676608d keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:15256:8b043ac1";
+    const UPDATE: &str = "memory.sqlite:5468160:559290ce keyframes.mcap:5984727:9d4dd6c7 scene_graph.json:15256:5e15aefe";
     let homes_dir = homes().0.path();
     let home = homes()
         .1
