@@ -352,7 +352,12 @@ pub fn find_obsolete(
     let camera_from_map: Vec<Iso3> = views.iter().map(|v| v.map_from_camera.inverse()).collect();
     let mut report = ObsoleteReport::default();
     let voxels: Vec<StoredVoxel> = voxels.into_iter().collect();
-    let stored: HashSet<(u32, VoxelKey)> = voxels.iter().map(|v| (v.object, v.key)).collect();
+    // Only the footprint rule asks for the stored surface: with it off, no set to build.
+    let stored: HashSet<(u32, VoxelKey)> = if cfg.footprint_see_through {
+        voxels.iter().map(|v| (v.object, v.key)).collect()
+    } else {
+        HashSet::new()
+    };
     for voxel in &voxels {
         *report.total.entry(voxel.object).or_default() += 1;
         let centre = Point3::new(
